@@ -1,0 +1,411 @@
+r"""The region-wise step of Sec. 4.1 (Problems 7, 8, 10 and Eq. 9) and feasible policy iteration.
+
+Given the previous policy ``pi_k`` let ``X^{pi_k}`` be its feasible region (exact, by graph search),
+``I = X_init ∩ X^{pi_k}`` and ``O = X_init \ X^{pi_k}`` with ``X_init = {d_init > 0}``, and write
+``mu_I = d_init 1_I``, ``mu_O = d_init 1_O``.
+
+Occupancy measures
+------------------
+For a start measure ``mu`` and a policy ``pi`` the (unnormalised) discounted occupancy
+``q(x, u) = sum_t gamma^t P(x_t = x, u_t = u | x_0 ~ mu, pi)`` satisfies the flow equations
+
+``sum_u q(y, u) = mu(y) + gamma sum_{x,u} P(y | x, u) q(x, u)``,  ``q >= 0``,
+
+and conversely every non-negative solution is the occupancy of the policy
+``pi(u | x) = q(x, u) / sum_u q(x, u)`` (at states with positive occupancy). Two facts make the
+paper's problems linear programs in ``q``:
+
+* ``sum_x mu(x) V^pi(x) = sum_{x,u} q(x, u) r(x, u)``;
+* ``sum_x mu(x) F^pi(x) = 0`` iff no violating state is reachable from ``supp(mu)``, iff
+  ``q(x, .) = 0`` at every violating ``x`` (``q(x) > 0`` exactly on the reachable set).
+
+What is done at states the occupancy does not visit
+---------------------------------------------------
+An occupancy only determines the policy on the states it visits (the reachable set
+``R^pi(supp mu)``). Elsewhere the paper's problems do not constrain the policy at all. The
+solvers here put ``pi_k`` there (``unvisited="keep"``, the default: a state that no start state can
+reach is left as it was), or, with ``unvisited="optimal"``, a policy that is optimal from every
+state (obtained from a second LP whose start weights are positive on every state where that is
+possible). The reported optima are always those of the paper's problems with ``d_init`` weights.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import linprog
+
+from fpo_ref.tabular.evaluation import cdf, value
+from fpo_ref.tabular.mdp import FiniteMDP, as_policy
+from fpo_ref.tabular.reachability import (
+    feasible_region,
+    max_feasible_region,
+    reachable_set,
+    safe_actions,
+)
+
+__all__ = [
+    "LP_TOL",
+    "OBJECTIVE_ATOL",
+    "FPIIterate",
+    "FPIResult",
+    "LPResult",
+    "ProgramError",
+    "RegionWiseStep",
+    "feasible_policy_iteration",
+    "region_wise_step",
+    "solve_inside",
+    "solve_outside",
+]
+
+#: Primal and dual feasibility tolerance passed to HiGHS. Its default (1e-7) is loose for
+#: occupancies that sum to 1/(1-gamma); 1e-9 is about 1e7 ulps of the largest entry and is
+#: reliably reached by the dual simplex on the models used here.
+LP_TOL = 1e-9
+
+#: Agreement required between an LP optimum and the exactly evaluated objective of the policy
+#: extracted from it. The LP's objective carries its feasibility error ``LP_TOL`` times the size
+#: of the rewards and of ``1/(1 - gamma)``; 1e-6 leaves margin for gamma up to 0.99.
+OBJECTIVE_ATOL = 1e-6
+
+Unvisited = Literal["keep", "optimal"]
+
+
+class ProgramError(RuntimeError):
+    """An optimisation program was infeasible, failed, or returned an inconsistent solution."""
+
+
+@dataclass(frozen=True, eq=False)
+class LPResult:
+    """Solution of Problem (7) or (8) as an occupancy-measure LP.
+
+    Attributes
+    ----------
+    problem : the paper's problem (``"Problem (7)"`` or ``"Problem (8)"``).
+    policy : the extracted policy, ``(S, A)``.
+    objective : the problem's objective evaluated exactly (linear solves) at ``policy``.
+    optimum : the LP's optimal value (the problem's optimum).
+    occupancy : the optimal occupancy ``q``, ``(S, A)`` (zeros when the problem is trivial).
+    visited : states with positive occupancy, ``R^policy(supp mu)``.
+    solver, status, message : how the LP was solved (``"trivial"`` when ``mu = 0``).
+    tolerance : the feasibility tolerance given to the solver.
+    """
+
+    problem: str
+    policy: np.ndarray
+    objective: float
+    optimum: float
+    occupancy: np.ndarray
+    visited: np.ndarray
+    solver: str
+    status: str
+    message: str
+    tolerance: float
+
+
+@dataclass(frozen=True, eq=False)
+class RegionWiseStep:
+    """``pi_{k+1}`` of Eq. (9) with the exact objective values of Problems (7), (8), (10).
+
+    ``objective_*`` are evaluated exactly at ``policy``; ``optimum_*`` are the optima it is compared
+    to: those of the LPs for (7) and (8), and ``optimum_7 - optimum_8`` for (10), an upper bound on
+    (10)'s optimum that Theorem 1 asserts is attained.
+    """
+
+    policy: np.ndarray
+    pi_in: LPResult
+    pi_out: LPResult
+    shared_region: np.ndarray  # R^{pi_in}(X_init ∩ X^{pi_k}), where pi_{k+1} = pi_in
+    feasible_region_k: np.ndarray
+    feasible_region_next: np.ndarray
+    objective_7: float
+    objective_8: float
+    objective_10: float
+    optimum_7: float
+    optimum_8: float
+    optimum_10: float
+    constraint_value: float  # E_{d_init}[1[F^{pi_k} <= 0] F^{pi_{k+1}}], must be 0
+    constraint_satisfied: bool  # X_init ∩ X^{pi_k} ⊆ X^{pi_{k+1}}, checked on supports
+
+
+@dataclass(frozen=True, eq=False)
+class FPIIterate:
+    """One iterate of feasible policy iteration: ``pi_k`` and its exact quantities."""
+
+    k: int
+    policy: np.ndarray
+    feasible_region: np.ndarray
+    value: np.ndarray
+    cdf: np.ndarray
+    objective_10: float  # Problem (10)'s objective at pi_k, with pi_k's own region indicators
+
+
+@dataclass(frozen=True, eq=False)
+class FPIResult:
+    """All iterates ``pi_0, pi_1, ...`` and the steps between them."""
+
+    iterates: tuple[FPIIterate, ...]
+    steps: tuple[RegionWiseStep, ...]
+    converged: bool
+    tolerance: float = field(default=OBJECTIVE_ATOL)
+
+    @property
+    def policy(self) -> np.ndarray:
+        return self.iterates[-1].policy
+
+
+def _flow_matrix(mdp: FiniteMDP, keep_rows: np.ndarray | None = None) -> sp.csr_matrix:
+    """``E - gamma P^T`` (optionally ``E - gamma (diag(keep) P)^T``): the flow equations' matrix."""
+    n_s, n_a = mdp.n_states, mdp.n_actions
+    P = sp.csr_matrix(mdp.transitions_sa())
+    if keep_rows is not None:
+        P = sp.diags(np.repeat(keep_rows, n_a)) @ P
+    E = sp.kron(sp.identity(n_s), np.ones((1, n_a)), format="csr")
+    return sp.csr_matrix(E - mdp.gamma * P.T)
+
+
+def _solve_occupancy_lp(
+    mdp: FiniteMDP,
+    weights: np.ndarray,
+    cost: np.ndarray,
+    upper: np.ndarray | None,
+    keep_rows: np.ndarray | None,
+    problem: str,
+):
+    """min cost·q  s.t. flow(q) = weights, 0 <= q <= upper. Raises ProgramError unless optimal."""
+    bounds = np.zeros((cost.size, 2))
+    bounds[:, 1] = np.inf if upper is None else upper
+    res = linprog(
+        cost,
+        A_eq=_flow_matrix(mdp, keep_rows),
+        b_eq=weights,
+        bounds=bounds,
+        method="highs-ds",
+        options={"primal_feasibility_tolerance": LP_TOL, "dual_feasibility_tolerance": LP_TOL},
+    )
+    if res.status != 0 or res.x is None:
+        raise ProgramError(f"{problem}: the occupancy LP failed (HiGHS status {res.status}: {res.message})")
+    q = np.clip(res.x, 0.0, None).reshape(mdp.n_states, mdp.n_actions)
+    return q, float(res.fun), res
+
+
+def _policy_from_occupancy(q: np.ndarray, fallback: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    mass = q.sum(axis=1)
+    visited = mass > 0
+    pi = fallback.copy()
+    pi[visited] = q[visited] / mass[visited, None]
+    return pi, visited
+
+
+def _trivial(problem: str, pi_k: np.ndarray) -> LPResult:
+    n_s = pi_k.shape[0]
+    return LPResult(problem, pi_k.copy(), 0.0, 0.0, np.zeros_like(pi_k), np.zeros(n_s, bool),
+                    "none", "trivial", "no initial mass on this region", LP_TOL)
+
+
+def solve_inside(mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep") -> LPResult:
+    r"""Problem (7): ``max E_{d_init}[1[F^{pi_k} <= 0] V^pi]`` s.t. ``E_{d_init}[1[F^{pi_k}<=0] F^pi] <= 0``.
+
+    Why this LP is Problem (7): the objective is ``sum_x mu_I(x) V^pi(x) = <q, r>`` for the
+    occupancy ``q`` of ``pi`` from ``mu_I``. Since ``F^pi >= 0``, the constraint says ``F^pi = 0``
+    on ``I``, i.e. no violating state is reachable from ``I``, i.e. ``q(x, .) = 0`` at every
+    violating ``x``. So Problem (7) is ``max <q, r>`` over the flow polytope with those entries
+    fixed at 0, solved by HiGHS' dual simplex. It is always feasible (``pi_k``'s occupancy is a
+    solution). The policy is read off ``q`` where ``q`` visits; see the module docstring for the
+    other states. Its objective is then evaluated exactly and must match the LP optimum within
+    :data:`OBJECTIVE_ATOL`, and its constraint is checked on supports; otherwise ProgramError.
+    """
+    pi_k = as_policy(mdp, pi_k, "pi_k")
+    problem = "Problem (7)"
+    inside = mdp.init_support & feasible_region(mdp, pi_k)
+    mu = np.where(inside, mdp.d_init, 0.0)
+    if not mu.any():
+        return _trivial(problem, pi_k)
+    upper = np.repeat(np.where(mdp.violating, 0.0, np.inf), mdp.n_actions)
+    q, fun, res = _solve_occupancy_lp(mdp, mu, -mdp.r.ravel(), upper, None, problem)
+    fallback = pi_k
+    if unvisited == "optimal":
+        region = max_feasible_region(mdp)
+        weights = np.where(region, 1.0 / region.sum(), 0.0)
+        q_all, _, _ = _solve_occupancy_lp(mdp, weights, -mdp.r.ravel(), upper, None, problem)
+        fallback, _ = _policy_from_occupancy(q_all, pi_k)
+    elif unvisited != "keep":
+        raise ValueError(f"unvisited must be 'keep' or 'optimal', got {unvisited!r}")
+    pi, _ = _policy_from_occupancy(q, fallback)
+    pi = _enforce_safety(mdp, pi, inside, problem)
+    objective = float(mu @ value(mdp, pi))
+    optimum = -fun
+    _check_objective(problem, objective, optimum)
+    visited = reachable_set(mdp, pi, inside)
+    return LPResult(problem, pi, objective, optimum, q, visited, "highs-ds",
+                    "optimal", str(res.message), LP_TOL)
+
+
+def _enforce_safety(mdp: FiniteMDP, pi: np.ndarray, start: np.ndarray, problem: str) -> np.ndarray:
+    """Check ``start ⊆ X^pi`` on supports; repair round-off mass on unsafe actions, else raise.
+
+    An LP vertex can carry a positive entry below the solver tolerance on an action that leaves
+    the maximal feasible region. Such mass is not part of any exact solution (the flow equations
+    force it to zero), so it is removed and the row renormalised; a policy that is still unsafe
+    means the LP solution was wrong, and ProgramError is raised.
+    """
+    if np.all(feasible_region(mdp, pi)[start]):
+        return pi
+    ok = safe_actions(mdp)
+    reach = reachable_set(mdp, pi, start)
+    fixed = pi.copy()
+    rows = reach & ((fixed * ok).sum(axis=1) > 0)
+    fixed[rows] = fixed[rows] * ok[rows]
+    fixed[rows] /= fixed[rows].sum(axis=1, keepdims=True)
+    if not np.all(feasible_region(mdp, fixed)[start]):
+        raise ProgramError(f"{problem}: the LP's policy violates the constraint on the initial set")
+    return fixed
+
+
+def _check_objective(problem: str, objective: float, optimum: float) -> None:
+    if not abs(objective - optimum) <= OBJECTIVE_ATOL * max(1.0, abs(optimum)):
+        raise ProgramError(
+            f"{problem}: the extracted policy's exact objective {objective!r} differs from the LP "
+            f"optimum {optimum!r} by more than OBJECTIVE_ATOL = {OBJECTIVE_ATOL:g}"
+        )
+
+
+def solve_outside(mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep") -> LPResult:
+    r"""Problem (8): ``min E_{d_init}[1[F^{pi_k} > 0] F^pi]`` s.t. ``E_{d_init}[1[F^{pi_k} <= 0] F^pi] <= 0``.
+
+    Why the constraint can be dropped: minimising the CDF is a discounted MDP (pay 1 at the first
+    violation, then stop), so one stationary policy ``pi*`` attains ``F*(x) = min_pi F^pi(x)`` at
+    every state at once, and ``F*(x) = 0`` exactly on the maximal feasible region, which contains
+    ``I``. Hence ``pi*`` satisfies the constraint and the optimum of Problem (8) equals the
+    unconstrained minimum ``sum_x mu_O(x) F*(x)``.
+
+    The LP: with paths killed after their first violation (transitions ``diag(1 - c) P``), the
+    occupancy ``q`` from ``mu_O`` gives ``sum_x mu_O(x) F^pi(x) = sum_{x: c(x)=1} sum_u q(x, u)``
+    (the discounted probability of each first violation), so Problem (8) is ``min`` of that over
+    the killed flow polytope. The policy at violating states does not affect ``F`` and is left at
+    ``pi_k``. At visited states the LP's policy is CDF-optimal; with ``unvisited="keep"`` every
+    other state keeps ``pi_k``, which still satisfies the constraint (from ``I`` a path either
+    stays on ``pi_k``'s safe states or enters states where the policy is CDF-optimal, where
+    ``F* = 0``). The constraint is verified on supports and the objective evaluated exactly.
+    """
+    pi_k = as_policy(mdp, pi_k, "pi_k")
+    problem = "Problem (8)"
+    feasible_k = feasible_region(mdp, pi_k)
+    inside = mdp.init_support & feasible_k
+    outside = mdp.init_support & ~feasible_k
+    mu = np.where(outside, mdp.d_init, 0.0)
+    if not mu.any():
+        return _trivial(problem, pi_k)
+    keep = 1.0 - mdp.c
+    cost = np.repeat(mdp.c, mdp.n_actions)
+    q, fun, res = _solve_occupancy_lp(mdp, mu, cost, None, keep, problem)
+    fallback = pi_k
+    if unvisited == "optimal":
+        weights = np.full(mdp.n_states, 1.0 / mdp.n_states)
+        q_all, _, _ = _solve_occupancy_lp(mdp, weights, cost, None, keep, problem)
+        q_all[mdp.violating] = 0.0
+        fallback, _ = _policy_from_occupancy(q_all, pi_k)
+    elif unvisited != "keep":
+        raise ValueError(f"unvisited must be 'keep' or 'optimal', got {unvisited!r}")
+    q_safe = np.where(mdp.violating[:, None], 0.0, q)
+    pi, _ = _policy_from_occupancy(q_safe, fallback)
+    pi = _enforce_safety(mdp, pi, inside, problem)
+    objective = float(mu @ cdf(mdp, pi))
+    _check_objective(problem, objective, fun)
+    visited = reachable_set(mdp, pi, outside)
+    return LPResult(problem, pi, objective, fun, q, visited, "highs-ds",
+                    "optimal", str(res.message), LP_TOL)
+
+
+def _objective_10(mdp: FiniteMDP, region_k: np.ndarray, v: np.ndarray, f: np.ndarray):
+    inside = np.where(mdp.init_support & region_k, mdp.d_init, 0.0)
+    outside = np.where(mdp.init_support & ~region_k, mdp.d_init, 0.0)
+    return float(inside @ v), float(outside @ f), float(inside @ f)
+
+
+def region_wise_step(mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep") -> RegionWiseStep:
+    r"""One region-wise step: ``pi_{k+1}`` of Eq. (9) and the values of Problems (7), (8), (10).
+
+    ``pi_{k+1} = pi_in`` on ``R^{pi_in}(X_init ∩ X^{pi_k})`` and ``pi_out`` elsewhere, with
+    ``pi_in`` from :func:`solve_inside` and ``pi_out`` from :func:`solve_outside`. The objectives of
+    (7), (8) and (10) = (7) - (8) are evaluated exactly at ``pi_{k+1}`` and reported beside the LP
+    optima; Theorem 1 and Corollary 1 assert that they coincide and that the shared constraint
+    holds, which ``proofs_check`` tests. This function itself does not assert the theorem.
+    """
+    pi_k = as_policy(mdp, pi_k, "pi_k")
+    region_k = feasible_region(mdp, pi_k)
+    inside = solve_inside(mdp, pi_k, unvisited)
+    outside = solve_outside(mdp, pi_k, unvisited)
+    shared = inside.visited
+    pi_next = np.where(shared[:, None], inside.policy, outside.policy)
+    region_next = feasible_region(mdp, pi_next)
+    obj7, obj8, constraint = _objective_10(mdp, region_k, value(mdp, pi_next), cdf(mdp, pi_next))
+    return RegionWiseStep(
+        policy=pi_next,
+        pi_in=inside,
+        pi_out=outside,
+        shared_region=shared,
+        feasible_region_k=region_k,
+        feasible_region_next=region_next,
+        objective_7=obj7,
+        objective_8=obj8,
+        objective_10=obj7 - obj8,
+        optimum_7=inside.optimum,
+        optimum_8=outside.optimum,
+        optimum_10=inside.optimum - outside.optimum,
+        constraint_value=constraint,
+        constraint_satisfied=bool(np.all(region_next[mdp.init_support & region_k])),
+    )
+
+
+def _iterate(mdp: FiniteMDP, k: int, pi: np.ndarray) -> FPIIterate:
+    region = feasible_region(mdp, pi)
+    v, f = value(mdp, pi), cdf(mdp, pi)
+    obj7, obj8, _ = _objective_10(mdp, region, v, f)
+    return FPIIterate(k, pi, region, v, f, obj7 - obj8)
+
+
+def feasible_policy_iteration(
+    mdp: FiniteMDP,
+    pi_0: Any,
+    max_iter: int = 50,
+    unvisited: Unvisited = "keep",
+    tol: float = OBJECTIVE_ATOL,
+    verbose: bool = False,
+) -> FPIResult:
+    """Iterate :func:`region_wise_step` from ``pi_0`` until ``pi_k`` solves its own step.
+
+    Stopping rule: ``pi_k`` is a fixed point when it already attains the optimum of its own
+    Problem (10), ``optimum_10(pi_k) - objective_10(pi_k) <= tol`` (then the step cannot improve
+    the value inside or the CDF outside), and the feasible region did not change. Returns every
+    iterate (policy, feasible region, value, CDF) and every step. ``converged`` is False if
+    ``max_iter`` steps were taken without reaching a fixed point.
+    """
+    pi = as_policy(mdp, pi_0, "pi_0")
+    if not isinstance(max_iter, int) or max_iter < 1:
+        raise ValueError(f"max_iter must be a positive integer, got {max_iter!r}")
+    iterates = [_iterate(mdp, 0, pi)]
+    steps: list[RegionWiseStep] = []
+    converged = False
+    for k in range(max_iter):
+        step = region_wise_step(mdp, iterates[-1].policy, unvisited)
+        steps.append(step)
+        current = iterates[-1]
+        nxt = _iterate(mdp, k + 1, step.policy)
+        iterates.append(nxt)
+        if verbose:
+            print(
+                f"iteration {k + 1}: |feasible region| = {int(nxt.feasible_region.sum())}, "
+                f"objective (10) = {nxt.objective_10:.6f}"
+            )
+        if step.optimum_10 - current.objective_10 <= tol and np.array_equal(
+            nxt.feasible_region, current.feasible_region
+        ):
+            converged = True
+            iterates.pop()
+            steps.pop()
+            break
+    return FPIResult(tuple(iterates), tuple(steps), converged, tol)
