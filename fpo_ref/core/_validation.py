@@ -172,7 +172,7 @@ def new_zeros(xp: Any, shape: tuple[int, ...], like: Any) -> Any:
     return xp.zeros(shape, dtype=like.dtype, device=device(like))
 
 
-def to_0d(xp: Any, value: Any) -> Any:
+def to_0d(value: Any) -> Any:
     """Return a reduction's result as a 0-d array of its library (numpy gives a numpy scalar)."""
     if isinstance(value, np.generic):
         return np.asarray(value)

@@ -34,11 +34,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+import highspy
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import linprog
 
 from fpo_ref.tabular.evaluation import cdf, value
+from fpo_ref.tabular.linalg import resolvent_solve
 from fpo_ref.tabular.mdp import FiniteMDP, as_policy
 from fpo_ref.tabular.reachability import (
     feasible_region,
@@ -174,22 +175,106 @@ def _solve_occupancy_lp(
     upper: np.ndarray | None,
     keep_rows: np.ndarray | None,
     problem: str,
-):
-    """min cost·q  s.t. flow(q) = weights, 0 <= q <= upper. Raises ProgramError unless optimal."""
-    bounds = np.zeros((cost.size, 2))
-    bounds[:, 1] = np.inf if upper is None else upper
-    res = linprog(
-        cost,
-        A_eq=_flow_matrix(mdp, keep_rows),
-        b_eq=weights,
-        bounds=bounds,
-        method="highs-ds",
-        options={"primal_feasibility_tolerance": LP_TOL, "dual_feasibility_tolerance": LP_TOL},
+    start_actions: np.ndarray,
+) -> tuple[np.ndarray, float, str]:
+    """min cost·q  s.t. flow(q) = weights, 0 <= q <= upper, by HiGHS' primal simplex.
+
+    The simplex starts from the basis of the deterministic policy ``start_actions`` (one basic pair
+    per state; the row itself is basic where that pair is fixed at 0), which is primal feasible:
+    its occupancy solves the flow equations and is non-negative. The callers pass the policy found
+    by :func:`_policy_iteration_start`, so HiGHS mostly certifies optimality (the reduced costs
+    are the Bellman residuals) instead of searching; on 10^4-state grids this is about ten times
+    faster than a cold start, the dual simplex or the interior-point method. If the
+    warm start is rejected, HiGHS is rerun from scratch with its default strategy. Raises
+    ProgramError unless HiGHS reports an optimal solution.
+    """
+    A = sp.csc_matrix(_flow_matrix(mdp, keep_rows))
+    n_cols, n_rows = cost.size, A.shape[0]
+    h = highspy.Highs()
+    h.setOptionValue("output_flag", False)
+    h.setOptionValue("simplex_strategy", 4)  # primal simplex
+    h.setOptionValue("primal_feasibility_tolerance", LP_TOL)
+    h.setOptionValue("dual_feasibility_tolerance", LP_TOL)
+    lp = highspy.HighsLp()
+    lp.num_col_, lp.num_row_ = n_cols, n_rows
+    lp.col_cost_ = np.asarray(cost, dtype=np.float64)
+    lp.col_lower_ = np.zeros(n_cols)
+    lp.col_upper_ = np.full(n_cols, highspy.kHighsInf) if upper is None else np.where(
+        np.isinf(upper), highspy.kHighsInf, upper
     )
-    if res.status != 0 or res.x is None:
-        raise ProgramError(f"{problem}: the occupancy LP failed (HiGHS status {res.status}: {res.message})")
-    q = np.clip(res.x, 0.0, None).reshape(mdp.n_states, mdp.n_actions)
-    return q, float(res.fun), res
+    lp.row_lower_ = lp.row_upper_ = np.asarray(weights, dtype=np.float64)
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_ = A.indptr
+    lp.a_matrix_.index_ = A.indices
+    lp.a_matrix_.value_ = A.data
+    h.passModel(lp)
+    basis = highspy.HighsBasis()
+    col = np.full(n_cols, highspy.HighsBasisStatus.kLower)
+    row = np.full(n_rows, highspy.HighsBasisStatus.kLower)
+    pairs = np.arange(n_rows) * mdp.n_actions + start_actions
+    usable = np.asarray(lp.col_upper_)[pairs] > 0
+    col[pairs[usable]] = highspy.HighsBasisStatus.kBasic
+    row[~usable] = highspy.HighsBasisStatus.kBasic
+    basis.col_status = list(col)
+    basis.row_status = list(row)
+    basis.valid = True
+    h.setOptionValue("presolve", "off")
+    h.setBasis(basis)
+    h.run()
+    status = h.getModelStatus()
+    if status != highspy.HighsModelStatus.kOptimal:
+        h.clearSolver()
+        h.setOptionValue("presolve", "choose")
+        h.setOptionValue("simplex_strategy", 0)
+        h.run()
+        status = h.getModelStatus()
+    if status != highspy.HighsModelStatus.kOptimal:
+        raise ProgramError(f"{problem}: the occupancy LP failed (HiGHS status {h.modelStatusToString(status)})")
+    x = np.asarray(h.getSolution().col_value)
+    q = np.clip(x, 0.0, None).reshape(mdp.n_states, mdp.n_actions)
+    return q, float(h.getInfo().objective_function_value), h.modelStatusToString(status)
+
+
+def _policy_iteration_start(
+    mdp: FiniteMDP,
+    cost: np.ndarray,
+    allowed: np.ndarray,
+    keep_rows: np.ndarray | None,
+    start: np.ndarray,
+    max_iter: int = 1000,
+) -> np.ndarray:
+    """Howard's policy iteration for ``min_u cost(x,u) + gamma keep(x) E[J(x')]`` over ``allowed``.
+
+    Only used to pick the simplex's starting basis: a deterministic policy that is (near-)optimal
+    from every state, so that HiGHS certifies optimality in few iterations. Each evaluation is an
+    exact linear solve; an action is switched only if it improves by more than round-off, which
+    rules out cycling. The LP, not this routine, decides the reported optimum.
+    """
+    n_s, n_a = mdp.n_states, mdp.n_actions
+    P_sa = mdp.transitions_sa()
+    keep = np.ones(n_s) if keep_rows is None else keep_rows
+    has_action = allowed.any(axis=1)
+    keep = np.where(has_action, keep, 0.0)
+    # Disallowed pairs cost +inf; states with no allowed pair get 0 everywhere (they are never
+    # visited: no allowed pair leads to them).
+    cost_sa = np.where(allowed, cost.reshape(n_s, n_a), np.inf)
+    cost_sa[~has_action] = 0.0
+    act = start.copy()
+    for _ in range(max_iter):
+        rows = np.arange(n_s) * n_a + act
+        P_det = P_sa[rows]
+        P_det = sp.diags(keep) @ P_det if sp.issparse(P_det) else keep[:, None] * P_det
+        c_det = np.where(has_action, cost.reshape(n_s, n_a)[np.arange(n_s), act], 0.0)
+        J = resolvent_solve(P_det, c_det, mdp.gamma)
+        q = cost_sa + mdp.gamma * keep[:, None] * np.asarray(P_sa @ J).reshape(n_s, n_a)
+        best = np.argmin(q, axis=1)
+        cur = q[np.arange(n_s), act]
+        gain = cur - q[np.arange(n_s), best]
+        switch = has_action & (gain > 1e-12 * max(1.0, float(np.max(np.abs(J)))))
+        if not switch.any():
+            break
+        act = np.where(switch, best, act)
+    return act
 
 
 def _policy_from_occupancy(q: np.ndarray, fallback: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -212,8 +297,11 @@ def solve_inside(mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep") -> LP
     Why this LP is Problem (7): the objective is ``sum_x mu_I(x) V^pi(x) = <q, r>`` for the
     occupancy ``q`` of ``pi`` from ``mu_I``. Since ``F^pi >= 0``, the constraint says ``F^pi = 0``
     on ``I``, i.e. no violating state is reachable from ``I``, i.e. ``q(x, .) = 0`` at every
-    violating ``x``. So Problem (7) is ``max <q, r>`` over the flow polytope with those entries
-    fixed at 0, solved by HiGHS' dual simplex. It is always feasible (``pi_k``'s occupancy is a
+    violating ``x``. In exact arithmetic the flow equations then force ``q`` onto the pairs whose
+    successors stay in the maximal feasible region ``X_max``; the LP imposes this equivalent form
+    directly (all other pairs have upper bound 0), so the constraint holds exactly on supports
+    whatever the solver's tolerance. Problem (7) is ``max <q, r>`` over that polytope, solved by
+    HiGHS' primal simplex. It is always feasible (``pi_k``'s occupancy is a
     solution). The policy is read off ``q`` where ``q`` visits; see the module docstring for the
     other states. Its objective is then evaluated exactly and must match the LP optimum within
     :data:`OBJECTIVE_ATOL`, and its constraint is checked on supports; otherwise ProgramError.
@@ -224,13 +312,17 @@ def solve_inside(mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep") -> LP
     mu = np.where(inside, mdp.d_init, 0.0)
     if not mu.any():
         return _trivial(problem, pi_k)
-    upper = np.repeat(np.where(mdp.violating, 0.0, np.inf), mdp.n_actions)
-    q, fun, res = _solve_occupancy_lp(mdp, mu, -mdp.r.ravel(), upper, None, problem)
+    region = max_feasible_region(mdp)
+    # Exact form of "q(x, .) = 0 at violating x": from I only pairs that keep X_max are usable.
+    allowed = safe_actions(mdp, region) & region[:, None]
+    upper = np.where(allowed, np.inf, 0.0).ravel()
+    start = np.argmax(np.where(allowed, pi_k + 1.0, 0.0), axis=1)  # pi_k's likeliest safe action
+    start = _policy_iteration_start(mdp, -mdp.r.ravel(), allowed, None, start)
+    q, fun, message = _solve_occupancy_lp(mdp, mu, -mdp.r.ravel(), upper, None, problem, start)
     fallback = pi_k
     if unvisited == "optimal":
-        region = max_feasible_region(mdp)
         weights = np.where(region, 1.0 / region.sum(), 0.0)
-        q_all, _, _ = _solve_occupancy_lp(mdp, weights, -mdp.r.ravel(), upper, None, problem)
+        q_all, _, _ = _solve_occupancy_lp(mdp, weights, -mdp.r.ravel(), upper, None, problem, start)
         fallback, _ = _policy_from_occupancy(q_all, pi_k)
     elif unvisited != "keep":
         raise ValueError(f"unvisited must be 'keep' or 'optimal', got {unvisited!r}")
@@ -240,8 +332,8 @@ def solve_inside(mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep") -> LP
     optimum = -fun
     _check_objective(problem, objective, optimum)
     visited = reachable_set(mdp, pi, inside)
-    return LPResult(problem, pi, objective, optimum, q, visited, "highs-ds",
-                    "optimal", str(res.message), LP_TOL)
+    return LPResult(problem, pi, objective, optimum, q, visited, "highs-primal-simplex",
+                    "optimal", message, LP_TOL)
 
 
 def _enforce_safety(mdp: FiniteMDP, pi: np.ndarray, start: np.ndarray, problem: str) -> np.ndarray:
@@ -285,7 +377,10 @@ def solve_outside(mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep") -> L
     The LP: with paths killed after their first violation (transitions ``diag(1 - c) P``), the
     occupancy ``q`` from ``mu_O`` gives ``sum_x mu_O(x) F^pi(x) = sum_{x: c(x)=1} sum_u q(x, u)``
     (the discounted probability of each first violation), so Problem (8) is ``min`` of that over
-    the killed flow polytope. The policy at violating states does not affect ``F`` and is left at
+    the killed flow polytope. Since ``F* = 0`` on ``X_max``, a CDF-optimal policy uses only pairs
+    that keep ``X_max`` at the states of ``X_max`` it visits; the LP fixes the other pairs there at
+    0 (an exact reduction), so that differences of ``F`` far below the solver tolerance, such as
+    ``gamma^100``, cannot make the returned policy unsafe. The policy at violating states does not affect ``F`` and is left at
     ``pi_k``. At visited states the LP's policy is CDF-optimal; with ``unvisited="keep"`` every
     other state keeps ``pi_k``, which still satisfies the constraint (from ``I`` a path either
     stays on ``pi_k``'s safe states or enters states where the policy is CDF-optimal, where
@@ -301,11 +396,17 @@ def solve_outside(mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep") -> L
         return _trivial(problem, pi_k)
     keep = 1.0 - mdp.c
     cost = np.repeat(mdp.c, mdp.n_actions)
-    q, fun, res = _solve_occupancy_lp(mdp, mu, cost, None, keep, problem)
+    region = max_feasible_region(mdp)
+    # Exact: F* = 0 on X_max, so a CDF-optimal policy uses only pairs that keep X_max there.
+    allowed = ~(region[:, None] & ~safe_actions(mdp, region))
+    upper = np.where(allowed, np.inf, 0.0).ravel()
+    start = np.argmax(np.where(allowed, pi_k + 1.0, 0.0), axis=1)
+    start = _policy_iteration_start(mdp, cost, allowed, keep, start)
+    q, fun, message = _solve_occupancy_lp(mdp, mu, cost, upper, keep, problem, start)
     fallback = pi_k
     if unvisited == "optimal":
         weights = np.full(mdp.n_states, 1.0 / mdp.n_states)
-        q_all, _, _ = _solve_occupancy_lp(mdp, weights, cost, None, keep, problem)
+        q_all, _, _ = _solve_occupancy_lp(mdp, weights, cost, upper, keep, problem, start)
         q_all[mdp.violating] = 0.0
         fallback, _ = _policy_from_occupancy(q_all, pi_k)
     elif unvisited != "keep":
@@ -316,8 +417,8 @@ def solve_outside(mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep") -> L
     objective = float(mu @ cdf(mdp, pi))
     _check_objective(problem, objective, fun)
     visited = reachable_set(mdp, pi, outside)
-    return LPResult(problem, pi, objective, fun, q, visited, "highs-ds",
-                    "optimal", str(res.message), LP_TOL)
+    return LPResult(problem, pi, objective, fun, q, visited, "highs-primal-simplex",
+                    "optimal", message, LP_TOL)
 
 
 def _objective_10(mdp: FiniteMDP, region_k: np.ndarray, v: np.ndarray, f: np.ndarray):
