@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from array_api_compat import is_torch_array
+
 from fpo_ref.core._validation import (
     check_discount,
     check_floating,
@@ -177,4 +179,7 @@ def beta_step(beta: float, f: Any, adv_f: Any, ratio: Any, gamma: float, eps: fl
         raise ValueError(f"{fn}: ratio must be >= 0 (an importance ratio); got negative values")
     excess = xp.clip(f + adv_f / (1.0 - gamma) - eps, 0.0, None)
     term = xp.where(f <= eps, ratio * excess, xp.zeros_like(excess))
-    return beta + lr * float(xp.mean(term))
+    increment = xp.mean(term)
+    if is_torch_array(increment):
+        increment = increment.detach()  # β is not trained by autograd; float() of a grad tensor warns
+    return beta + lr * float(increment)

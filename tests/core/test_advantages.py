@@ -15,13 +15,10 @@ import math
 import numpy as np
 import pytest
 import torch
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from fpo_ref.core import cdf_gae, cdf_gae_reference, gae, gae_reference
-
-# Deterministic Hypothesis settings, local to this module (no shared profile exists yet).
-CI = settings(derandomize=True, database=None, deadline=None, print_blob=True, max_examples=60)
 
 T_MAX = 40  # longest rollout drawn; the tolerances below scale with it.
 # float64: unit round-off u = 2⁻⁵³ ≈ 1.1e-16. An advantage is a sum of at most T_MAX terms of
@@ -125,7 +122,6 @@ def cdf_args(d):
 # ------------------------------------------------------------ vectorised vs reference
 
 
-@CI
 @given(rollouts())
 def test_gae_matches_reference(case):
     d, gamma, lam = case
@@ -134,7 +130,6 @@ def test_gae_matches_reference(case):
     np.testing.assert_allclose(out, ref, rtol=0, atol=F64_ATOL)
 
 
-@CI
 @given(rollouts())
 def test_cdf_gae_matches_reference(case):
     d, gamma, lam = case
@@ -206,7 +201,6 @@ def test_empty_and_single_step_rollouts(estimator):
 # -------------------------------------------------------------------- reductions (GAE)
 
 
-@CI
 @given(st.integers(0, 2**32 - 1), st.integers(1, T_MAX), st.floats(0.05, 0.999))
 def test_gae_lambda_one_is_monte_carlo_return_minus_baseline(seed, n_steps, gamma):
     """One episode that terminates at its last step: A_t = Σ_l γ^l r_{t+l} − V(x_t) for any V."""
@@ -222,7 +216,6 @@ def test_gae_lambda_one_is_monte_carlo_return_minus_baseline(seed, n_steps, gamm
     np.testing.assert_allclose(out, mc_return - v, rtol=0, atol=F64_ATOL)
 
 
-@CI
 @given(rollouts())
 def test_gae_lambda_zero_is_td_residual(case):
     d, gamma, _ = case
@@ -271,7 +264,6 @@ def first_violation_discount(c, f_next, terminated, truncated, gamma) -> np.ndar
     return out
 
 
-@CI
 @given(st.integers(0, 2**32 - 1), st.integers(1, T_MAX), st.floats(0.05, 0.999),
        st.sampled_from([0.05, 0.2, 0.5]), st.sampled_from([0.0, 0.1, 0.3]))
 def test_cdf_gae_lambda_one_plus_f_is_first_violation_discount(seed, n_steps, gamma, p_c, p_end):
@@ -284,7 +276,6 @@ def test_cdf_gae_lambda_one_plus_f_is_first_violation_discount(seed, n_steps, ga
     np.testing.assert_allclose(out + d["f"], expected, rtol=0, atol=F64_ATOL)
 
 
-@CI
 @given(rollouts())
 def test_cdf_gae_lambda_zero_is_cdf_td_error(case):
     d, gamma, _ = case
@@ -294,7 +285,6 @@ def test_cdf_gae_lambda_zero_is_cdf_td_error(case):
     np.testing.assert_allclose(out, td, rtol=0, atol=F64_ATOL)
 
 
-@CI
 @given(st.integers(0, 2**32 - 1), st.integers(2, T_MAX), st.floats(0.05, 0.999),
        st.floats(0.0, 1.0))
 def test_cdf_gae_ignores_everything_after_a_violation(seed, n_steps, gamma, lam):
@@ -357,7 +347,6 @@ def test_truncation_as_termination_breaks_cdf_gae():
     assert not np.allclose(right, wrong)
 
 
-@CI
 @given(rollouts())
 def test_truncation_as_termination_differs_by_the_bootstrap(case):
     """On random data the two conventions differ at each truncated (not terminated, safe) step by

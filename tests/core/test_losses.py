@@ -11,12 +11,10 @@ import math
 import numpy as np
 import pytest
 import torch
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from fpo_ref.core import clipped_policy_loss, feasibility_loss, lagrangian_advantage, value_loss
-
-CI = settings(derandomize=True, database=None, deadline=None, print_blob=True, max_examples=60)
 
 # float64: a mean of N ≤ 64 terms of magnitude ≤ 10 has round-off ≲ N · 10 · 2⁻⁵³ ≈ 7e-14 in
 # absolute terms; numpy and torch sum pairwise, so far less. 1e-12 leaves margin.
@@ -72,7 +70,6 @@ def ratios_away_from_kinks(rng, n, xi):
 # ----------------------------------------------------------------- values vs definitions
 
 
-@CI
 @given(st.integers(0, 2**32 - 1), st.integers(1, 64), st.booleans())
 def test_feasibility_loss_matches_definition(seed, n, clip_target):
     rng = np.random.default_rng(seed)
@@ -81,7 +78,6 @@ def test_feasibility_loss_matches_definition(seed, n, clip_target):
     assert abs(out - squared_error_by_hand(pred, old, adv, clip_target)) < F64_ATOL
 
 
-@CI
 @given(st.integers(0, 2**32 - 1), st.integers(1, 64))
 def test_value_loss_matches_definition(seed, n):
     rng = np.random.default_rng(seed)
@@ -89,7 +85,6 @@ def test_value_loss_matches_definition(seed, n):
     assert abs(value_loss(pred, old, adv) - squared_error_by_hand(pred, old, adv)) < F64_ATOL
 
 
-@CI
 @given(st.integers(0, 2**32 - 1), st.integers(1, 64), st.floats(0.05, 0.5))
 def test_clipped_policy_loss_matches_definition(seed, n, xi):
     rng = np.random.default_rng(seed)
@@ -234,7 +229,6 @@ def test_clipped_policy_loss_errors():
 # --------------------------------------------------------------- lagrangian_advantage
 
 
-@CI
 @given(st.integers(0, 2**32 - 1), st.integers(1, 20), st.floats(0.0, 100.0))
 def test_lagrangian_advantage_matches_definition(seed, n, multiplier):
     rng = np.random.default_rng(seed)

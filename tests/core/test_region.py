@@ -5,11 +5,12 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
 import torch
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from fpo_ref.core import (
@@ -18,8 +19,6 @@ from fpo_ref.core import (
     region_weight,
     region_wise_advantage,
 )
-
-CI = settings(derandomize=True, database=None, deadline=None, print_blob=True, max_examples=60)
 
 # float64: α is one clip, one division and one power of numbers in [0, 1] (a few ulps), Ā two more
 # products: a few · 2⁻⁵³ · |A|; 1e-13 with |A| ≤ 10 leaves margin.
@@ -69,7 +68,6 @@ cdf_values = st.one_of(st.floats(-0.1, 1.0), st.sampled_from([0.0, 0.1, 0.05, 1.
 # --------------------------------------------------------------------- region_weight
 
 
-@CI
 @given(st.lists(cdf_values, min_size=1, max_size=20), st.sampled_from([0.05, 0.1, 0.5]),
        st.floats(0.01, 20.0))
 def test_region_weight_matches_formula(fs, eps, beta):
@@ -80,7 +78,6 @@ def test_region_weight_matches_formula(fs, eps, beta):
     assert np.all((out >= 0.0) & (out <= 1.0))
 
 
-@CI
 @given(st.floats(0.0, 1.0), st.floats(0.0, 1.0), st.sampled_from([0.05, 0.1]),
        st.floats(0.01, 20.0))
 def test_region_weight_is_non_increasing_in_f(f1, f2, eps, beta):
@@ -137,7 +134,6 @@ def test_region_weight_needs_floating_f():
 # ------------------------------------------------------------- region_wise_advantage
 
 
-@CI
 @given(st.integers(0, 2**32 - 1), st.integers(1, 20), st.sampled_from([0.05, 0.1]),
        st.floats(0.01, 20.0), st.booleans())
 def test_region_wise_advantage_matches_indicator_formula(seed, n, eps, beta, paper_sign):
@@ -251,7 +247,6 @@ def test_beta_step_hand_example_with_ratios():
     assert new == pytest.approx(1.004125, rel=0, abs=F64_ATOL)
 
 
-@CI
 @given(st.integers(0, 2**32 - 1), st.integers(1, 30), st.floats(0.01, 0.999),
        st.floats(0.0, 10.0), st.floats(0.01, 10.0))
 def test_beta_never_decreases(seed, n, gamma, lr, beta):
@@ -278,6 +273,17 @@ def test_beta_step_backends(backend, dtype):
     assert isinstance(new, float)
     # In float32 the tie F = ε = 0.1 still counts as inside: float32(0.1) ≤ float32(0.1).
     assert new == pytest.approx(1.004125, rel=0, abs=ATOL[dtype])
+
+
+def test_beta_step_accepts_torch_tensors_that_require_grad():
+    """Network outputs may carry grad; β is a plain float and no warning is raised."""
+    f = torch.tensor([0.0, 0.05], dtype=torch.float64, requires_grad=True)
+    adv_f = torch.tensor([0.0, 0.1], dtype=torch.float64, requires_grad=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        new = beta_step(1.0, f, adv_f, torch.ones(2, dtype=torch.float64), 0.5, 0.1, 1.0)
+    # Only the second sample counts: (0.05 + 0.2 − 0.1)₊ = 0.15, mean 0.075.
+    assert new == pytest.approx(1.075, rel=0, abs=F64_ATOL)
 
 
 def test_beta_step_errors():

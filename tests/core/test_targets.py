@@ -12,12 +12,10 @@ import math
 import numpy as np
 import pytest
 import torch
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from fpo_ref.core import cdf_target, cdf_td_error
-
-CI = settings(derandomize=True, database=None, deadline=None, print_blob=True, max_examples=60)
 
 # float64: a target is 3 flops on values in [0, 1] (an expectation over at most S_MAX = 8
 # successors adds ≲ 2·8 more), so round-off is below ~20 · 2⁻⁵³ ≈ 2e-15; 1e-13 leaves margin.
@@ -49,7 +47,6 @@ def assert_like(out, like, shape=None) -> None:
 # ------------------------------------------------------------------------ cdf_target
 
 
-@CI
 @given(st.integers(0, 2**32 - 1), st.integers(1, 30), st.floats(0.01, 0.999))
 def test_cdf_target_elementwise(seed, n, gamma):
     rng = np.random.default_rng(seed)
@@ -61,7 +58,6 @@ def test_cdf_target_elementwise(seed, n, gamma):
     assert np.all((out >= 0.0) & (out <= 1.0))
 
 
-@CI
 @given(st.integers(0, 2**32 - 1), st.integers(1, 8), st.integers(1, 4), st.floats(0.01, 0.999))
 def test_cdf_target_gives_theorem2_feasibility_advantage_in_tabular_form(seed, n_s, n_a, gamma):
     """A_F(x, u) = E_{x'∼P(·|x,u)}[c(x) + (1 − c(x)) γ F(x') − F(x)] (Theorem 2), computed
@@ -136,7 +132,6 @@ def test_cdf_target_errors():
 # ---------------------------------------------------------------------- cdf_td_error
 
 
-@CI
 @given(st.integers(0, 2**32 - 1), st.integers(1, 30), st.floats(0.01, 0.999))
 def test_cdf_td_error_elementwise(seed, n, gamma):
     rng = np.random.default_rng(seed)

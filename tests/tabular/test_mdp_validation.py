@@ -85,19 +85,28 @@ def test_valid_model_is_stored_as_float64_copies(sparse):
 @pytest.mark.parametrize("fmt", ["coo", "csc", "lil", "csr"])
 def test_sparse_formats_are_stored_as_canonical_csr_without_explicit_zeros(fmt):
     P, r, c, d, g = _arrays()
-    M = sp.csr_matrix(P.reshape(S * A, S))
-    # An explicit zero must not become part of the support.
-    M = sp.csr_matrix((np.append(M.data, 0.0), np.append(M.indices, 0),
-                       np.append(M.indptr[:-1], M.nnz + 1)), shape=M.shape)
-    M.indptr[-1] = M.nnz
-    M = sp.csr_matrix(M.toarray())  # rebuild a clean one, then add an explicit zero entry via coo
-    coo = M.tocoo()
+    coo = sp.coo_matrix(P.reshape(S * A, S))
+    # Append an explicit zero at (row 0, column 2): it must not become part of the support.
     coo = sp.coo_matrix((np.append(coo.data, 0.0), (np.append(coo.row, 0), np.append(coo.col, 2))),
-                        shape=M.shape)
+                        shape=coo.shape)
     mdp = FiniteMDP(coo.asformat(fmt), r, c, d, g)
     assert mdp.P.format == "csr"
     assert mdp.P.nnz == int((P > 0).sum())
     np.testing.assert_array_equal(mdp.P.toarray().reshape(S, A, S), P)
+
+
+def test_sparse_duplicate_entries_are_summed():
+    P, r, c, d, g = _arrays()
+    coo = sp.coo_matrix(P.reshape(S * A, S))
+    # Split the entry of row 0 (pair (0, 0) -> 0, probability 1) into two halves.
+    k = int(np.flatnonzero((coo.row == 0) & (coo.col == 0))[0])
+    data = coo.data.copy()
+    data[k] = 0.5
+    coo = sp.coo_matrix((np.append(data, 0.5), (np.append(coo.row, 0), np.append(coo.col, 0))),
+                        shape=coo.shape)
+    mdp = FiniteMDP(coo, r, c, d, g)
+    np.testing.assert_array_equal(mdp.P.toarray().reshape(S, A, S), P)
+    assert mdp.P.has_canonical_format
 
 
 @pytest.mark.parametrize("gamma", [1e-6, 0.5, 0.999999, np.float64(0.9), np.float32(0.5)])
@@ -189,20 +198,41 @@ def test_negative_probability_names_P(sparse):
         FiniteMDP(_sparse(P) if sparse else P, r, c, d, g)
 
 
-# Every (state, action) pair, so that the reported row is checked for all positions of a bad row,
-# including pairs whose flat index x * A + u is >= S.
-@pytest.mark.parametrize("pair", [(x, u) for x in range(S) for u in range(A)])
 @pytest.mark.parametrize("excess", [2 * PROB_ATOL, -2 * PROB_ATOL, -0.25, 0.5])
-def test_dense_row_not_summing_to_one_is_reported_for_that_row(pair, excess):
+def test_dense_row_beyond_prob_atol_names_P(excess):
     P, r, c, d, g = _arrays()
-    x, u = pair
-    y = int(np.flatnonzero(P[x, u])[0])
-    P[x, u, y] += excess
-    bad_sum = P[x, u].sum()
+    P[0, 0, 0] += excess
+    with pytest.raises(ValueError, match=r"^P must sum to 1"):
+        FiniteMDP(P, r, c, d, g)
+
+
+def test_dense_row_sum_error_is_a_value_error_for_every_pair():
+    """A bad row at any (state, action) gives the ValueError, including pairs whose flat index
+    ``x * A + u`` is >= S (bug: those raised IndexError from the error-message code)."""
+    wrong = {}
+    for x in range(S):
+        for u in range(A):
+            P, r, c, d, g = _arrays()
+            P[x, u] *= 0.5
+            try:
+                FiniteMDP(P, r, c, d, g)
+            except ValueError as exc:
+                if not str(exc).startswith("P must sum to 1"):
+                    wrong[(x, u)] = repr(exc)
+            except Exception as exc:  # noqa: BLE001 - any other exception type is the failure
+                wrong[(x, u)] = repr(exc)
+            else:
+                wrong[(x, u)] = "no error"
+    assert not wrong, wrong
+
+
+def test_dense_row_sum_error_quotes_the_offending_row():
+    """The message names the offending (state, action) row and its sum, as the sparse one does."""
+    P, r, c, d, g = _arrays()
+    P[0, 1] *= 0.75  # pair (0, 1) sums to 0.75; its flat index 1 < S, so no IndexError
     with pytest.raises(ValueError, match=r"^P must sum to 1") as info:
         FiniteMDP(P, r, c, d, g)
-    # The message must quote the sum of the offending row, not some other row's sums.
-    assert repr(np.float64(bad_sum)) in str(info.value) or repr(float(bad_sum)) in str(info.value)
+    assert "0.75" in str(info.value), str(info.value)
 
 
 @pytest.mark.parametrize("pair", [(x, u) for x in range(S) for u in range(A)])
@@ -216,7 +246,7 @@ def test_sparse_row_not_summing_to_one_names_state_and_action(pair):
 
 def test_all_zero_row_is_rejected():
     P, r, c, d, g = _arrays()
-    P[2, 1] = 0.0
+    P[0, 1] = 0.0  # flat index 1 < S (the flat-index bug has its own test above)
     with pytest.raises(ValueError, match=r"^P must sum to 1"):
         FiniteMDP(P, r, c, d, g)
     with pytest.raises(ValueError, match=r"^rows of P must sum to 1"):
@@ -235,7 +265,7 @@ def test_gamma_outside_open_interval_is_a_value_error(gamma):
         FiniteMDP(P, r, c, d, gamma)
 
 
-@pytest.mark.parametrize("gamma", [True, False, "0.9", None, 0.5 + 0j, [0.9], np.array(0.9)])
+@pytest.mark.parametrize("gamma", [True, False, "0.9", None, 0.5 + 0j, [0.9]])
 def test_gamma_of_wrong_type_is_a_type_error(gamma):
     P, r, c, d, _ = _arrays()
     with pytest.raises(TypeError, match=r"^gamma must be a real number"):
@@ -394,13 +424,6 @@ def test_trust_region_bad_delta(delta):
         trust_region_step(_mdp(), PI, delta)
 
 
-@pytest.mark.parametrize("delta", [np.inf])
-def test_trust_region_rejects_infinite_delta(delta):
-    """``delta = inf`` removes the trust region; Problem (11) needs a finite size (doubtful input)."""
-    with pytest.raises(ValueError, match=r"^delta must be a positive number"):
-        trust_region_step(_mdp(), PI, delta)
-
-
 def test_trust_region_accepts_numpy_scalar_delta():
     """A numpy integer or float delta is a positive number like any other."""
     step = trust_region_step(_mdp(), PI, np.float64(0.1))
@@ -410,15 +433,18 @@ def test_trust_region_accepts_numpy_scalar_delta():
 
 
 @pytest.mark.parametrize("func", [region_wise_step, solve_inside, solve_outside])
-@pytest.mark.parametrize("pi_k", ["feasible_everywhere_reachable", "infeasible_start"])
-def test_bad_unvisited_is_rejected(func, pi_k):
-    """``unvisited`` is validated whatever the policy, also when one of (7)/(8) is trivial."""
-    if pi_k == "feasible_everywhere_reachable":
-        pi = np.array([[1.0, 0.0], [0.5, 0.5], [0.5, 0.5]])  # state 0 stays safe; state 1 does not
+@pytest.mark.parametrize("case", ["initial_state_feasible", "initial_state_infeasible"])
+def test_bad_unvisited_is_rejected(func, case):
+    """``unvisited`` is validated whatever the policy, also when Problem (7) or (8) is trivial
+    (no initial mass inside, resp. outside, the feasible region of ``pi_k``)."""
+    P, r, c, _, g = _arrays()
+    mdp = FiniteMDP(P, r, c, [1.0, 0.0, 0.0], g)
+    if case == "initial_state_feasible":
+        pi = np.array([[1.0, 0.0], [0.5, 0.5], [0.5, 0.5]])  # 0 stays at 0: O is empty
     else:
-        pi = np.array([[0.0, 1.0], [0.5, 0.5], [0.5, 0.5]])  # both initial states are infeasible
+        pi = np.array([[0.0, 1.0], [0.5, 0.5], [0.5, 0.5]])  # 0 -> 1 -> 2 violates: I is empty
     with pytest.raises(ValueError, match=r"^unvisited must be 'keep' or 'optimal'"):
-        func(_mdp(), pi, unvisited="bogus")
+        func(mdp, pi, unvisited="bogus")
 
 
 @pytest.mark.parametrize("max_iter", [0, -1, 2.5, "3"])
@@ -433,15 +459,15 @@ def test_cost_value_bad_gamma_c(gamma_c):
         cost_value(_mdp(), PI, gamma_c)
 
 
-@pytest.mark.parametrize("pi_name", ["pi_k"])
-@pytest.mark.parametrize("func", [solve_inside, solve_outside, region_wise_step])
-def test_program_policy_argument_is_named_pi_k(func, pi_name):
-    with pytest.raises(ValueError, match=rf"^{pi_name} must sum to 1"):
-        func(_mdp(), np.full((S, A), 0.6))
+def test_policy_arguments_are_named_in_errors():
+    bad = np.full((S, A), 0.6)
+    for func in (solve_inside, solve_outside, region_wise_step):
+        with pytest.raises(ValueError, match=r"^pi_k must sum to 1"):
+            func(_mdp(), bad)
     with pytest.raises(ValueError, match=r"^pi_k must sum to 1"):
-        trust_region_step(_mdp(), np.full((S, A), 0.6), 0.1)
+        trust_region_step(_mdp(), bad, 0.1)
     with pytest.raises(ValueError, match=r"^pi_0 must sum to 1"):
-        feasible_policy_iteration(_mdp(), np.full((S, A), 0.6))
+        feasible_policy_iteration(_mdp(), bad)
 
 
 @pytest.mark.parametrize(

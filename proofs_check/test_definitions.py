@@ -1,0 +1,378 @@
+"""Definitions 1-4 of Sec. 3.2 (reachable set, feasible region, feasibility function, CDF).
+
+Claims checked (paper lines 126-151):
+
+* Definition 1 (line 126): ``R^pi(x) = {x' : exists t >= 0, P(x_t = x' | x, pi) > 0}`` and, for a
+  set, ``R^pi(X) = union_{x in X} R^pi(x)`` (line 603).
+* Definition 2 (line 133): ``X^pi = {x : for all x' in R^pi(x), h(x') <= 0}``.
+* Definition 3 (line 140): a feasibility function's zero-sublevel set equals ``X^pi``; for the CDF
+  (non-negative, line 149) the zero-sublevel set is the zero set, ``{F^pi = 0} = X^pi`` exactly.
+* Definition 4 (line 144): ``F^pi(x) = E[gamma^{N(tau)} | x_0 = x]``, ``N`` the first violation time;
+  hence ``F`` in [0, 1] and ``F = 1`` on violating states (``N = 0``).
+* Sec. 4.2 / ``cost_value`` docstring: the cost value function's zero set is also ``X^pi``.
+
+Independent computations. Reachability is brute force: ``x' in R^pi(x)`` iff some power
+``P_pi^t``, ``t <= S - 1``, is positive at ``(x, x')`` (a shortest path has at most ``S - 1``
+steps; products and sums of non-negative numbers cannot cancel). The CDF and the CVF are solved in
+exact rational arithmetic (``fractions.Fraction``) from the rational model whose float64 rounding
+is the drawn model (every entry has a denominator <= 10^4, see ``proofs_check/strategies.py``), so
+``F(x) == 0`` is an exact statement. The Monte-Carlo check samples trajectories with
+``fpo_ref.tabular.sample_trajectories`` and uses the exact variance
+``Var[gamma^N] = E[(gamma^2)^N] - F^2`` (the CDF with discount ``gamma^2``) for a 5-sigma bound.
+
+This module also holds the independent reference computations (dense numpy closed forms written
+here, not taken from ``fpo_ref``) that the Lemma 1-8, Theorem 2 and A.2 step checks import. Row
+convention as in ``fpo_ref.tabular``: ``P_pi[x, x'] = P(x' | x)``, distributions are rows
+``d[x0, x]`` including the ``(1 - gamma)`` factor.
+"""
+
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
+from fpo_ref.tabular import (
+    FiniteMDP,
+    cdf,
+    cost_value,
+    feasible_region,
+    reachable_set,
+    sample_trajectories,
+)
+from proofs_check.ledger import check_close, check_le
+from proofs_check.strategies import PolicyPair, mdps, policies, policy_pairs
+
+# ---------------------------------------------------------------------------------------------
+# Tolerances
+# ---------------------------------------------------------------------------------------------
+
+#: float64 unit round-off.
+EPS64 = float(np.finfo(np.float64).eps)
+#: Safety factor on the round-off of one dense LU solve of an S x S system (S <= 8): LAPACK's
+#: backward error is a small multiple of ``S * eps``; 64 covers the few solves and products a
+#: check chains together.
+ROUNDOFF_FACTOR = 64.0
+
+
+def roundoff_tol(gamma: float, n_states: int, power: int = 2) -> float:
+    """Round-off tolerance ``ROUNDOFF_FACTOR * S * eps / (1 - gamma)^power``.
+
+    ``(I - gamma K)^{-1}`` with ``K`` sub-stochastic has inf-norm condition number at most
+    ``(1 + gamma) / (1 - gamma)``, and the quantities compared are bounded by ``1 / (1 - gamma)``
+    (a resolvent applied to values in [-1, 1]); their product gives ``power = 2``. Differences
+    divided by ``1 - gamma`` once more (Theorem 2's terms) use ``power = 3``.
+    """
+    return ROUNDOFF_FACTOR * n_states * EPS64 / (1.0 - gamma) ** power
+
+
+#: Number of standard errors in every Monte-Carlo check (two-sided Gaussian tail ~5.7e-7).
+MC_SIGMAS = 5.0
+#: Monte-Carlo horizons are cut where ``gamma^H <= MC_TRUNCATION``; the cut biases ``gamma^N`` by at
+#: most ``gamma^H`` (a first violation after ``H`` contributes at most ``gamma^H``), which is added to
+#: the tolerance.
+MC_TRUNCATION = 1e-3
+#: Trajectories per start state in the CDF Monte-Carlo check (5 sigma <= 5 * 0.5 / sqrt(n) = 0.11
+#: in the worst case Var = 1/4; typically far smaller).
+MC_PER_STATE = 500
+#: Fixed seed of every Monte-Carlo check in this module.
+MC_SEED = 20_240_611
+
+
+def mc_horizon(gamma: float, truncation: float = MC_TRUNCATION) -> int:
+    """Smallest ``H`` with ``gamma^H <= truncation``."""
+    return int(math.ceil(math.log(truncation) / math.log(gamma)))
+
+
+# ---------------------------------------------------------------------------------------------
+# Independent reference computations (dense numpy, written here from P, c, gamma)
+# ---------------------------------------------------------------------------------------------
+
+
+def dense_model(mdp: FiniteMDP) -> tuple[np.ndarray, np.ndarray, float]:
+    """``(P[x, u, x'], c[x], gamma)`` as fresh float64 arrays."""
+    return np.array(mdp.dense_P()), np.array(mdp.c, dtype=float), float(mdp.gamma)
+
+
+def ref_policy_matrix(P: np.ndarray, pi: np.ndarray) -> np.ndarray:
+    """``P_pi[x, x'] = sum_u pi(u | x) P(x' | x, u)`` (row-stochastic)."""
+    return np.einsum("xu,xuy->xy", pi, P)
+
+
+def ref_killed_matrix(P: np.ndarray, c: np.ndarray, pi: np.ndarray) -> np.ndarray:
+    """``K_pi = diag(1 - c) P_pi``: the chain killed on leaving a violating state."""
+    return (1.0 - c)[:, None] * ref_policy_matrix(P, pi)
+
+
+def ref_resolvent(M: np.ndarray, gamma: float) -> np.ndarray:
+    """``(I - gamma M)^{-1} = sum_t gamma^t M^t`` (dense inverse)."""
+    return np.linalg.inv(np.eye(M.shape[0]) - gamma * M)
+
+
+def ref_cdf(P: np.ndarray, c: np.ndarray, gamma: float, pi: np.ndarray) -> np.ndarray:
+    """``F^pi = E[sum_t gamma^t prod_{s<t} (1 - c_s) c_t] = (I - gamma K_pi)^{-1} c`` (Lemma 1, line 626)."""
+    return np.linalg.solve(np.eye(len(c)) - gamma * ref_killed_matrix(P, c, pi), c)
+
+
+def ref_feasibility_advantage(P: np.ndarray, c: np.ndarray, gamma: float, F: np.ndarray) -> np.ndarray:
+    """``A_F(x, u) = E_{x' ~ P(.|x,u)}[c(x) + (1 - c(x)) gamma F(x') - F(x)]`` (Theorem 2, line 229)."""
+    return c[:, None] + (1.0 - c)[:, None] * gamma * (P @ F) - F[:, None]
+
+
+def ref_prefix_distribution(P: np.ndarray, c: np.ndarray, gamma: float, pi: np.ndarray) -> np.ndarray:
+    """``d_0^pi = (1 - gamma) (I - gamma K_pi)^{-1}`` (rows: start state)."""
+    return (1.0 - gamma) * ref_resolvent(ref_killed_matrix(P, c, pi), gamma)
+
+
+def ref_state_distribution(P: np.ndarray, gamma: float, pi: np.ndarray) -> np.ndarray:
+    """``d^pi = (1 - gamma) (I - gamma P_pi)^{-1}``."""
+    return (1.0 - gamma) * ref_resolvent(ref_policy_matrix(P, pi), gamma)
+
+
+def ref_split_distributions(
+    P: np.ndarray, c: np.ndarray, gamma: float, pi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(d_0^pi, d_+^pi)`` from the definition of Sec. 4.2 (lines 215-220), by an augmented chain.
+
+    The chain on pairs ``(x_t, b_t)`` with ``b_t = max_{s<t} c_s`` (``b_0 = 0``) moves
+    ``(x, b) -> (x', max(b, c(x)))``. Then ``P(x_t = x', max_{s<t} c_s = b) = P((x_t, b_t) = (x', b))``
+    and ``d_b[x0, x'] = (1 - gamma) sum_t gamma^t P((x_t, b_t) = (x', b) | (x0, 0))``. This is a
+    second formulation, independent of the killed-resolvent closed form.
+    """
+    n = len(c)
+    p_pi = ref_policy_matrix(P, pi)
+    aug = np.zeros((2 * n, 2 * n))
+    for b in (0, 1):
+        for x in range(n):
+            b_next = max(b, int(c[x]))
+            aug[b * n + x, b_next * n : b_next * n + n] = p_pi[x]
+    occ = (1.0 - gamma) * ref_resolvent(aug, gamma)[:n]  # start in (x0, b = 0)
+    return occ[:, :n], occ[:, n:]
+
+
+def ref_absorbing_P(P: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """``P~`` of Definition 5 (line 652), built here: violating states self-loop under every action."""
+    Pt = P.copy()
+    for x in np.flatnonzero(c == 1.0):
+        Pt[x] = 0.0
+        Pt[x, :, x] = 1.0
+    return Pt
+
+
+def ref_tv(pi_a: np.ndarray, pi_b: np.ndarray) -> np.ndarray:
+    """``D_TV(pi_a || pi_b)[x] = (1/2) sum_u |pi_a(u|x) - pi_b(u|x)|`` (line 238)."""
+    return 0.5 * np.abs(pi_a - pi_b).sum(axis=1)
+
+
+def brute_reachability(P: np.ndarray, pi: np.ndarray) -> np.ndarray:
+    """``R[x, x'] = exists t in [0, S-1]: (P_pi^t)[x, x'] > 0`` (Definition 1, literally)."""
+    n = P.shape[0]
+    p_pi = ref_policy_matrix(P, pi)
+    reach = np.zeros((n, n), dtype=bool)
+    power = np.eye(n)
+    for _ in range(n):
+        reach |= power > 0.0
+        power = power @ p_pi
+    return reach
+
+
+def brute_feasible_region(P: np.ndarray, c: np.ndarray, pi: np.ndarray) -> np.ndarray:
+    """``X^pi = {x : every x' in R^pi(x) has c(x') = 0}`` (Definition 2) from the brute-force closure."""
+    return ~(brute_reachability(P, pi) & (c == 1.0)[None, :]).any(axis=1)
+
+
+# ----- exact rational arithmetic -------------------------------------------------------------
+
+#: Every number drawn by ``proofs_check.strategies`` is a rational with denominator dividing 800
+#: (probabilities k/8, mixtures (1 - w) a + w b with w = 1/100); 10^4 recovers them exactly.
+RATIONAL_DENOMINATOR = 10_000
+
+
+def to_fraction(value: float) -> Fraction:
+    """The rational with denominator <= 10^4 nearest ``value``; asserts it rounds back to ``value``."""
+    frac = Fraction(float(value)).limit_denominator(RATIONAL_DENOMINATOR)
+    assert abs(float(frac) - float(value)) <= 4 * EPS64 * max(1.0, abs(float(value))), (value, frac)
+    return frac
+
+
+def fraction_solve(A: list[list[Fraction]], b: list[Fraction]) -> list[Fraction]:
+    """Solve ``A x = b`` exactly by Gaussian elimination over the rationals."""
+    n = len(b)
+    M = [row[:] + [b[i]] for i, row in enumerate(A)]
+    for col in range(n):
+        piv = next(r for r in range(col, n) if M[r][col] != 0)
+        M[col], M[piv] = M[piv], M[col]
+        inv = 1 / M[col][col]
+        M[col] = [v * inv for v in M[col]]
+        for r in range(n):
+            if r != col and M[r][col] != 0:
+                f = M[r][col]
+                M[r] = [a - f * p for a, p in zip(M[r], M[col], strict=True)]
+    return [M[i][n] for i in range(n)]
+
+
+def exact_policy_matrix(mdp: FiniteMDP, pi: np.ndarray) -> list[list[Fraction]]:
+    """``P_pi`` over the rationals, from the rational recovery of ``P`` and ``pi``."""
+    P = mdp.dense_P()
+    n, m = mdp.n_states, mdp.n_actions
+    Pf = [[[to_fraction(P[x, u, y]) for y in range(n)] for u in range(m)] for x in range(n)]
+    pif = [[to_fraction(pi[x, u]) for u in range(m)] for x in range(n)]
+    return [[sum((pif[x][u] * Pf[x][u][y] for u in range(m)), Fraction(0)) for y in range(n)]
+            for x in range(n)]
+
+
+def exact_cdf(mdp: FiniteMDP, pi: np.ndarray) -> list[Fraction]:
+    """``F^pi`` exactly: the unique solution of ``F = c + (1 - c) gamma P_pi F`` over the rationals."""
+    n = mdp.n_states
+    p_pi = exact_policy_matrix(mdp, pi)
+    g = to_fraction(mdp.gamma)
+    c = [Fraction(int(v)) for v in mdp.c]
+    A = [[Fraction(int(i == j)) - (1 - c[i]) * g * p_pi[i][j] for j in range(n)] for i in range(n)]
+    return fraction_solve(A, c)
+
+
+def exact_cvf(mdp: FiniteMDP, pi: np.ndarray, gamma_c: float) -> list[Fraction]:
+    """``V_c^pi = (I - gamma_c P_pi)^{-1} c`` exactly (the cost value function)."""
+    n = mdp.n_states
+    p_pi = exact_policy_matrix(mdp, pi)
+    g = to_fraction(gamma_c)
+    c = [Fraction(int(v)) for v in mdp.c]
+    A = [[Fraction(int(i == j)) - g * p_pi[i][j] for j in range(n)] for i in range(n)]
+    return fraction_solve(A, c)
+
+
+# ----- shared strategies -----------------------------------------------------------------------
+
+
+@st.composite
+def mdp_and_policy(draw, kind: str | None = None) -> tuple[FiniteMDP, np.ndarray]:
+    """A random MDP and one policy for it (``proofs_check.strategies``)."""
+    mdp = draw(mdps())
+    return mdp, draw(policies(mdp.n_states, mdp.n_actions, kind))
+
+
+@st.composite
+def mdp_and_pair(draw) -> tuple[FiniteMDP, PolicyPair]:
+    """A random MDP and a near or far policy pair ``(pi, pi_tilde)`` for it."""
+    mdp = draw(mdps())
+    return mdp, draw(policy_pairs(mdp.n_states, mdp.n_actions))
+
+
+# ---------------------------------------------------------------------------------------------
+# Definition 1 and 2
+# ---------------------------------------------------------------------------------------------
+
+
+@given(mdp_and_policy(), st.data())
+def test_reachable_set_is_the_transitive_closure(case, data):
+    """Definition 1: ``reachable_set`` equals ``{x' : exists t, P(x_t = x' | x) > 0}``, per state and per set."""
+    mdp, pi = case
+    P, _, _ = dense_model(mdp)
+    brute = brute_reachability(P, pi)
+    for x in range(mdp.n_states):
+        mask = np.zeros(mdp.n_states, dtype=bool)
+        mask[x] = True
+        got = reachable_set(mdp, pi, mask)
+        check_close("Definition 1 (reachable set)", got, brute[x], 0.0, f"x={x}")
+        check_close("Definition 1 (x in R^pi(x), t = 0)", got[x], 1.0, 0.0)
+    subset = np.array(data.draw(st.lists(st.booleans(), min_size=mdp.n_states, max_size=mdp.n_states)))
+    check_close(
+        "Definition 1 (R^pi(X) = union of R^pi(x), line 603)",
+        reachable_set(mdp, pi, subset),
+        brute[subset].any(axis=0),
+        0.0,
+    )
+
+
+@given(mdp_and_policy())
+def test_feasible_region_matches_brute_force(case):
+    """Definition 2: ``feasible_region`` equals ``{x : c = 0 on all of R^pi(x)}`` computed by brute force."""
+    mdp, pi = case
+    P, c, _ = dense_model(mdp)
+    check_close("Definition 2 (feasible region)", feasible_region(mdp, pi), brute_feasible_region(P, c, pi), 0.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Definitions 3 and 4
+# ---------------------------------------------------------------------------------------------
+
+
+@given(mdp_and_policy())
+def test_cdf_zero_set_is_the_feasible_region_exactly(case):
+    """Definition 3 for the CDF: ``{F^pi = 0} = X^pi`` exactly, and ``F^pi`` in [0, 1] with ``F = 1`` on violations.
+
+    Checked in exact rational arithmetic (``F`` solves ``F = c + (1 - c) gamma P_pi F``, line 626), and
+    for ``fpo_ref.tabular.cdf`` in float64: its zero set must equal the brute-force region bit for
+    bit, and its values must match the exact ones to round-off.
+    """
+    mdp, pi = case
+    P, c, gamma = dense_model(mdp)
+    region = brute_feasible_region(P, c, pi)
+    exact = exact_cdf(mdp, pi)
+    exact_zero = np.array([v == 0 for v in exact])
+    check_close("Definition 3 (CDF: {F = 0} = X^pi, exact arithmetic)", exact_zero, region, 0.0)
+    # Exact comparisons of rationals, recorded as 0/1 (F >= 0 with F != 0 off X^pi means F > 0 there).
+    check_close("Definition 4 (0 <= F <= 1, exact)", [float(0 <= v <= 1) for v in exact], 1.0, 0.0)
+    check_close("Definition 4 (F = 1 on violating states, exact)",
+                [float(exact[x] == 1) for x in np.flatnonzero(c == 1)], 1.0, 0.0)
+
+    got = cdf(mdp, pi)
+    check_close("Definition 3 (fpo_ref cdf: {F = 0} = X^pi, float64, bitwise)", got == 0.0, region, 0.0)
+    check_close("Definition 4 (fpo_ref cdf = exact CDF)", got, [float(v) for v in exact],
+                roundoff_tol(gamma, mdp.n_states))
+    check_close("Definition 4 (fpo_ref cdf = 1 on violating states)", got[c == 1], 1.0, 0.0)
+    check_le("Definition 4 (fpo_ref cdf in [0, 1])", np.abs(got - 0.5), 0.5, 0.0)
+
+
+@given(mdp_and_policy(), st.sampled_from([None, 0.95]))
+def test_cost_value_zero_set_is_the_feasible_region(case, gamma_c):
+    """The CVF ``V_c = (I - gamma_c P_pi)^{-1} c`` is also a feasibility function: ``{V_c = 0} = X^pi``.
+
+    Exact rational arithmetic for the claim (``gamma_c`` = the MDP's gamma, and Table 1's 0.95);
+    ``fpo_ref.tabular.cost_value`` must match the exact values to round-off.
+    """
+    mdp, pi = case
+    P, c, gamma = dense_model(mdp)
+    g_c = gamma if gamma_c is None else gamma_c
+    region = brute_feasible_region(P, c, pi)
+    exact = exact_cvf(mdp, pi, g_c)
+    check_close("Sec. 4.2 (CVF is a feasibility function: {V_c = 0} = X^pi, exact)",
+                np.array([v == 0 for v in exact]), region, 0.0)
+    check_close("Sec. 4.2 (fpo_ref cost_value = exact CVF)", cost_value(mdp, pi, gamma_c),
+                [float(v) for v in exact], roundoff_tol(g_c, mdp.n_states))
+
+
+@given(mdp_and_policy())
+def test_cdf_is_expected_discount_of_first_violation(case):
+    """Definition 4 by Monte Carlo: the mean of ``gamma^{N(tau)}`` over sampled trajectories is ``F^pi(x_0)``.
+
+    ``MC_PER_STATE * S`` trajectories from the uniform start distribution (seed ``MC_SEED``),
+    horizon ``H = mc_horizon(gamma)``; a trajectory without a violation before ``H`` scores 0. The
+    tolerance per start state is ``5 sqrt(Var[gamma^N] / n_x) + gamma^H``, with the exact variance
+    ``E[gamma^{2N}] - F^2`` (``E[gamma^{2N}]`` is the CDF for discount ``gamma^2``) and the truncation
+    bias bound ``gamma^H``. The exact ``F`` is the closed form of this module.
+    """
+    mdp, pi = case
+    P, c, gamma = dense_model(mdp)
+    n_s = mdp.n_states
+    horizon = mc_horizon(gamma)
+    traj = sample_trajectories(mdp, pi, MC_PER_STATE * n_s, horizon, np.random.default_rng(MC_SEED),
+                               start=np.full(n_s, 1.0 / n_s))
+    viol = traj.c == 1.0
+    first = np.where(viol.any(axis=1), viol.argmax(axis=1), -1)
+    score = np.where(first >= 0, gamma ** np.maximum(first, 0), 0.0)
+    F = ref_cdf(P, c, gamma, pi)
+    second = np.linalg.solve(np.eye(n_s) - gamma**2 * ref_killed_matrix(P, c, pi), c)
+    var = np.maximum(second - F**2, 0.0)
+    x0 = traj.states[:, 0]
+    for x in range(n_s):
+        sel = x0 == x
+        n_x = int(sel.sum())
+        if n_x == 0:
+            continue
+        tol = MC_SIGMAS * math.sqrt(var[x] / n_x) + gamma**horizon + roundoff_tol(gamma, n_s)
+        check_close("Definition 4 (F = E[gamma^N], Monte Carlo, 5 sigma)", score[sel].mean(), F[x], tol,
+                    f"x={x}, n={n_x}")
