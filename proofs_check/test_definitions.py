@@ -262,15 +262,19 @@ def mdp_and_pair(draw) -> tuple[FiniteMDP, PolicyPair]:
 
 
 # ---------------------------------------------------------------------------------------------
-# Definition 1 and 2
+# Definitions 1-4
 # ---------------------------------------------------------------------------------------------
 
 
 @given(mdp_and_policy(), st.data())
-def test_reachable_set_is_the_transitive_closure(case, data):
-    """Definition 1: ``reachable_set`` equals ``{x' : exists t, P(x_t = x' | x) > 0}``, per state and per set."""
+def test_reachable_set_and_feasible_region_match_brute_force(case, data):
+    """Definitions 1 and 2: ``reachable_set`` and ``feasible_region`` against the brute-force closure.
+
+    Definition 1 per start state and for a random set ``X`` (``R^pi(X) = union_x R^pi(x)``, line
+    603); Definition 2: ``X^pi = {x : c = 0 on all of R^pi(x)}``.
+    """
     mdp, pi = case
-    P, _, _ = dense_model(mdp)
+    P, c, _ = dense_model(mdp)
     brute = brute_reachability(P, pi)
     for x in range(mdp.n_states):
         mask = np.zeros(mdp.n_states, dtype=bool)
@@ -285,35 +289,24 @@ def test_reachable_set_is_the_transitive_closure(case, data):
         brute[subset].any(axis=0),
         0.0,
     )
-
-
-@given(mdp_and_policy())
-def test_feasible_region_matches_brute_force(case):
-    """Definition 2: ``feasible_region`` equals ``{x : c = 0 on all of R^pi(x)}`` computed by brute force."""
-    mdp, pi = case
-    P, c, _ = dense_model(mdp)
     check_close("Definition 2 (feasible region)", feasible_region(mdp, pi), brute_feasible_region(P, c, pi), 0.0)
 
 
-# ---------------------------------------------------------------------------------------------
-# Definitions 3 and 4
-# ---------------------------------------------------------------------------------------------
+@given(mdp_and_policy(), st.sampled_from([None, 0.95]))
+def test_zero_sets_are_the_feasible_region_exactly(case, gamma_c):
+    """Definition 3 for the CDF and the CVF: ``{F^pi = 0} = {V_c^pi = 0} = X^pi`` exactly; Definition 4 ranges.
 
-
-@given(mdp_and_policy())
-def test_cdf_zero_set_is_the_feasible_region_exactly(case):
-    """Definition 3 for the CDF: ``{F^pi = 0} = X^pi`` exactly, and ``F^pi`` in [0, 1] with ``F = 1`` on violations.
-
-    Checked in exact rational arithmetic (``F`` solves ``F = c + (1 - c) gamma P_pi F``, line 626), and
-    for ``fpo_ref.tabular.cdf`` in float64: its zero set must equal the brute-force region bit for
-    bit, and its values must match the exact ones to round-off.
+    Exact rational arithmetic for the claims: ``F`` solves ``F = c + (1 - c) gamma P_pi F`` (line
+    626), ``V_c = (I - gamma_c P_pi)^{-1} c`` with ``gamma_c`` the MDP's gamma or Table 1's 0.95.
+    ``fpo_ref.tabular.cdf`` in float64 must have the brute-force region as its zero set bit for bit
+    and match the exact values to round-off; ``cost_value`` must match the exact CVF to round-off.
     """
     mdp, pi = case
     P, c, gamma = dense_model(mdp)
     region = brute_feasible_region(P, c, pi)
     exact = exact_cdf(mdp, pi)
-    exact_zero = np.array([v == 0 for v in exact])
-    check_close("Definition 3 (CDF: {F = 0} = X^pi, exact arithmetic)", exact_zero, region, 0.0)
+    check_close("Definition 3 (CDF: {F = 0} = X^pi, exact arithmetic)",
+                np.array([v == 0 for v in exact]), region, 0.0)
     # Exact comparisons of rationals, recorded as 0/1 (F >= 0 with F != 0 off X^pi means F > 0 there).
     check_close("Definition 4 (0 <= F <= 1, exact)", [float(0 <= v <= 1) for v in exact], 1.0, 0.0)
     check_close("Definition 4 (F = 1 on violating states, exact)",
@@ -326,23 +319,12 @@ def test_cdf_zero_set_is_the_feasible_region_exactly(case):
     check_close("Definition 4 (fpo_ref cdf = 1 on violating states)", got[c == 1], 1.0, 0.0)
     check_le("Definition 4 (fpo_ref cdf in [0, 1])", np.abs(got - 0.5), 0.5, 0.0)
 
-
-@given(mdp_and_policy(), st.sampled_from([None, 0.95]))
-def test_cost_value_zero_set_is_the_feasible_region(case, gamma_c):
-    """The CVF ``V_c = (I - gamma_c P_pi)^{-1} c`` is also a feasibility function: ``{V_c = 0} = X^pi``.
-
-    Exact rational arithmetic for the claim (``gamma_c`` = the MDP's gamma, and Table 1's 0.95);
-    ``fpo_ref.tabular.cost_value`` must match the exact values to round-off.
-    """
-    mdp, pi = case
-    P, c, gamma = dense_model(mdp)
     g_c = gamma if gamma_c is None else gamma_c
-    region = brute_feasible_region(P, c, pi)
-    exact = exact_cvf(mdp, pi, g_c)
+    exact_c = exact_cvf(mdp, pi, g_c)
     check_close("Sec. 4.2 (CVF is a feasibility function: {V_c = 0} = X^pi, exact)",
-                np.array([v == 0 for v in exact]), region, 0.0)
+                np.array([v == 0 for v in exact_c]), region, 0.0)
     check_close("Sec. 4.2 (fpo_ref cost_value = exact CVF)", cost_value(mdp, pi, gamma_c),
-                [float(v) for v in exact], roundoff_tol(g_c, mdp.n_states))
+                [float(v) for v in exact_c], roundoff_tol(g_c, mdp.n_states))
 
 
 @given(mdp_and_policy())

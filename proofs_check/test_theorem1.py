@@ -262,10 +262,46 @@ def region_weights(mdp: FiniteMDP, pi_k: np.ndarray, P: np.ndarray | None = None
 
 @st.composite
 def mdp_and_policy(draw, max_states: int = 8, max_actions: int = 4, min_states: int = 2):
-    """A strategy model and a previous policy ``pi_k`` for it."""
+    """A strategy model and a previous policy ``pi_k`` with a non-trivial feasible region.
+
+    A local tweak of the shared strategies (which alone give ``X_init ∩ X^{pi_k} = ∅`` in about
+    99% of draws, leaving Problem (7) trivial): ``pi_k`` is projected onto the safe actions of the
+    maximal feasible region ``M`` on all of ``M``, on a random part of it, or left as drawn;
+    ``d_init`` is mostly redrawn so that its support meets ``M`` and its complement; and where
+    ``M = ∅`` (about 40% of the shared models) a safe state mostly gets an absorbing action.
+    """
     mdp = draw(mdps(min_states=min_states, max_states=max_states, max_actions=max_actions, sparse=None))
-    pi_k = draw(policies(mdp.n_states, mdp.n_actions))
-    return mdp, pi_k
+    n_s, n_a = mdp.n_states, mdp.n_actions
+    pi = np.array(draw(policies(n_s, n_a)))
+    P = ref_P(mdp)
+    m = ref_max_feasible_region(mdp, P)
+    if not m.any() and draw(st.sampled_from([True, True, True, False])):
+        # About 40% of the shared models have M = ∅; give a safe state an absorbing action.
+        x = draw(st.sampled_from(np.flatnonzero(mdp.c == 0.0).tolist()))
+        u = draw(st.integers(0, n_a - 1))
+        P[x, u] = 0.0
+        P[x, u, x] = 1.0
+        mdp = FiniteMDP(P.copy(), mdp.r, mdp.c, mdp.d_init, mdp.gamma)
+        m = ref_max_feasible_region(mdp, P)
+    if m.any() and draw(st.sampled_from([True, True, True, False])):
+        x_in = draw(st.sampled_from(np.flatnonzero(m).tolist()))
+        others = [x for x in range(n_s) if x != x_in]
+        x_out = draw(st.sampled_from(others))
+        extra = draw(st.lists(st.integers(0, n_s - 1), max_size=n_s, unique=True))
+        support = sorted({x_in, x_out, *extra})
+        weights = np.array(draw(st.lists(st.integers(1, 4), min_size=len(support), max_size=len(support))))
+        d_init = np.zeros(n_s)
+        d_init[support] = weights / weights.sum()
+        mdp = FiniteMDP(mdp.P, mdp.r, mdp.c, d_init, mdp.gamma)
+    kind = draw(st.sampled_from(["safe on M", "safe on part of M", "as drawn"]))
+    if kind != "as drawn" and m.any():
+        safe = ref_safe_actions(P, m)
+        part = m if kind == "safe on M" else m & np.array(draw(st.lists(st.booleans(), min_size=n_s,
+                                                                        max_size=n_s)))
+        for x in np.flatnonzero(part):
+            row = pi[x] * safe[x]
+            pi[x] = row / row.sum() if row.sum() > 0 else safe[x] / safe[x].sum()
+    return mdp, pi
 
 
 # ---------------------------------------------------------------------------------------------

@@ -76,7 +76,8 @@ def main(argv: list[str] | None = None) -> int:
         mean_f_out = float(f[outside].mean()) if outside.any() else 0.0
         history.append((k, f, region))
         print(f"{k:>4} {int(region.sum()):>7} {int((region & mdp.init_support).sum()):>16} "
-              f"{int((f <= args.eps).sum()):>10} {float(inside @ v):>13.6f} {mean_f_out:>15.6f} {time.perf_counter() - t0:>5.1f}s", flush=True)
+              f"{int((f <= args.eps).sum()):>10} {float(inside @ v):>13.6f} {mean_f_out:>15.6f} "
+              f"{time.perf_counter() - t0:>5.1f}s", flush=True)
         if k == n_iter:
             break
         if args.step == "exact":

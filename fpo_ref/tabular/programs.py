@@ -49,6 +49,7 @@ from fpo_ref.tabular.reachability import (
 )
 
 __all__ = [
+    "HIGHS_MAX_PAIRS",
     "LP_TOL",
     "OBJECTIVE_ATOL",
     "FPIIterate",
@@ -72,7 +73,13 @@ LP_TOL = 1e-9
 #: of the rewards and of ``1/(1 - gamma)``; 1e-6 leaves margin for gamma up to 0.99.
 OBJECTIVE_ATOL = 1e-6
 
+#: Above this many state-action pairs, ``method="auto"`` solves the occupancy LPs by policy
+#: iteration with an optimality certificate instead of HiGHS (see ``_solve_with_policy_iteration``):
+#: HiGHS' LU of grid-structured bases fills in badly, 3 s at 5*10^4 pairs but 40 s at 2*10^5.
+HIGHS_MAX_PAIRS = 60_000
+
 Unvisited = Literal["keep", "optimal"]
+Method = Literal["auto", "highs", "policy-iteration"]
 
 
 class ProgramError(RuntimeError):
@@ -172,7 +179,37 @@ def _solve_occupancy_lp(
     mdp: FiniteMDP,
     weights: np.ndarray,
     cost: np.ndarray,
-    upper: np.ndarray | None,
+    allowed: np.ndarray,
+    keep_rows: np.ndarray | None,
+    problem: str,
+    start_actions: np.ndarray,
+    method: Method,
+) -> tuple[np.ndarray, float, str, str]:
+    """min cost·q  s.t. flow(q) = weights, q >= 0, q = 0 off ``allowed``.
+
+    Returns ``(q, optimum, solver, status)``.
+
+    ``method="highs"`` solves the LP with HiGHS (:func:`_solve_with_highs`); ``"policy-iteration"``
+    with Howard's policy iteration and an explicit LP optimality certificate
+    (:func:`_solve_with_policy_iteration`); ``"auto"`` picks HiGHS up to
+    :data:`HIGHS_MAX_PAIRS` state-action pairs and policy iteration above.
+    """
+    if method not in ("auto", "highs", "policy-iteration"):
+        raise ValueError(f"method must be 'auto', 'highs' or 'policy-iteration', got {method!r}")
+    if method == "highs" or (method == "auto" and cost.size <= HIGHS_MAX_PAIRS):
+        upper = np.where(allowed.ravel(), np.inf, 0.0)
+        q, opt, status = _solve_with_highs(mdp, weights, cost, upper, keep_rows, problem, start_actions)
+        return q, opt, "highs-primal-simplex", status
+    q, opt, status = _solve_with_policy_iteration(mdp, weights, cost, allowed, keep_rows, problem,
+                                                  start_actions)
+    return q, opt, "policy-iteration+certificate", status
+
+
+def _solve_with_highs(
+    mdp: FiniteMDP,
+    weights: np.ndarray,
+    cost: np.ndarray,
+    upper: np.ndarray,
     keep_rows: np.ndarray | None,
     problem: str,
     start_actions: np.ndarray,
@@ -199,9 +236,7 @@ def _solve_occupancy_lp(
     lp.num_col_, lp.num_row_ = n_cols, n_rows
     lp.col_cost_ = np.asarray(cost, dtype=np.float64)
     lp.col_lower_ = np.zeros(n_cols)
-    lp.col_upper_ = np.full(n_cols, highspy.kHighsInf) if upper is None else np.where(
-        np.isinf(upper), highspy.kHighsInf, upper
-    )
+    lp.col_upper_ = np.where(np.isinf(upper), highspy.kHighsInf, upper)
     lp.row_lower_ = lp.row_upper_ = np.asarray(weights, dtype=np.float64)
     lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
     lp.a_matrix_.start_ = A.indptr
@@ -218,6 +253,7 @@ def _solve_occupancy_lp(
     basis.col_status = list(col)
     basis.row_status = list(row)
     basis.valid = True
+    basis.alien = False  # a square, non-singular basis: skip the rank-revealing alien path
     h.setOptionValue("presolve", "off")
     h.setBasis(basis)
     h.run()
@@ -229,7 +265,8 @@ def _solve_occupancy_lp(
         h.run()
         status = h.getModelStatus()
     if status != highspy.HighsModelStatus.kOptimal:
-        raise ProgramError(f"{problem}: the occupancy LP failed (HiGHS status {h.modelStatusToString(status)})")
+        name = h.modelStatusToString(status)
+        raise ProgramError(f"{problem}: the occupancy LP failed (HiGHS status {name})")
     x = np.asarray(h.getSolution().col_value)
     q = np.clip(x, 0.0, None).reshape(mdp.n_states, mdp.n_actions)
     return q, float(h.getInfo().objective_function_value), h.modelStatusToString(status)
@@ -242,13 +279,19 @@ def _policy_iteration_start(
     keep_rows: np.ndarray | None,
     start: np.ndarray,
     max_iter: int = 1000,
-) -> np.ndarray:
+    vi_sweeps: int = 2000,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Howard's policy iteration for ``min_u cost(x,u) + gamma keep(x) E[J(x')]`` over ``allowed``.
 
-    Only used to pick the simplex's starting basis: a deterministic policy that is (near-)optimal
-    from every state, so that HiGHS certifies optimality in few iterations. Each evaluation is an
-    exact linear solve; an action is switched only if it improves by more than round-off, which
-    rules out cycling. The LP, not this routine, decides the reported optimum.
+    Returns the final deterministic policy, its exact cost-to-go ``J`` and the one-step lookahead
+    ``cost + gamma keep P J`` (``(S, A)``). Each evaluation is an exact linear solve; an action is
+    switched only if it improves by more than round-off, which rules out cycling.
+
+    Plain policy iteration needs about one iteration per step of distance over plateaus where the
+    current values are tied (e.g. far from a grid's goal), so it starts from the greedy policy of
+    value iteration run from ``start``'s values: cheap sweeps (one sparse product each) until the
+    values stop changing at float precision or ``vi_sweeps`` sweeps. This only chooses where
+    policy iteration starts; its fixed point, not the sweeps, is the result.
     """
     n_s, n_a = mdp.n_states, mdp.n_actions
     P_sa = mdp.transitions_sa()
@@ -260,13 +303,30 @@ def _policy_iteration_start(
     cost_sa = np.where(allowed, cost.reshape(n_s, n_a), np.inf)
     cost_sa[~has_action] = 0.0
     act = start.copy()
+
+    def lookahead(J: np.ndarray) -> np.ndarray:
+        return cost_sa + mdp.gamma * keep[:, None] * np.asarray(P_sa @ J).reshape(n_s, n_a)
+
+    rows = np.arange(n_s) * n_a + act
+    P_det = P_sa[rows]
+    P_det = sp.diags(keep) @ P_det if sp.issparse(P_det) else keep[:, None] * P_det
+    J = resolvent_solve(P_det, np.where(has_action, cost_sa[np.arange(n_s), act], 0.0), mdp.gamma)
+    for _ in range(vi_sweeps):
+        J_new = np.min(lookahead(J), axis=1)
+        change = float(np.max(np.abs(J_new - J)))
+        J = J_new
+        if change <= 1e-14 * max(1.0, float(np.max(np.abs(J)))):
+            break
+    look = lookahead(J)
+    better = look[np.arange(n_s), act] - np.min(look, axis=1) > 1e-12 * max(1.0, float(np.max(np.abs(J))))
+    act = np.where(has_action & better, np.argmin(look, axis=1), act)
     for _ in range(max_iter):
         rows = np.arange(n_s) * n_a + act
         P_det = P_sa[rows]
         P_det = sp.diags(keep) @ P_det if sp.issparse(P_det) else keep[:, None] * P_det
         c_det = np.where(has_action, cost.reshape(n_s, n_a)[np.arange(n_s), act], 0.0)
         J = resolvent_solve(P_det, c_det, mdp.gamma)
-        q = cost_sa + mdp.gamma * keep[:, None] * np.asarray(P_sa @ J).reshape(n_s, n_a)
+        q = lookahead(J)
         best = np.argmin(q, axis=1)
         cur = q[np.arange(n_s), act]
         gain = cur - q[np.arange(n_s), best]
@@ -274,7 +334,46 @@ def _policy_iteration_start(
         if not switch.any():
             break
         act = np.where(switch, best, act)
-    return act
+    else:
+        raise ProgramError(f"policy iteration did not converge in {max_iter} iterations")
+    return act, J, q
+
+
+def _solve_with_policy_iteration(
+    mdp: FiniteMDP,
+    weights: np.ndarray,
+    cost: np.ndarray,
+    allowed: np.ndarray,
+    keep_rows: np.ndarray | None,
+    problem: str,
+    start_actions: np.ndarray,
+) -> tuple[np.ndarray, float, str]:
+    """The occupancy LP solved by Howard's policy iteration, with its optimality certified.
+
+    Policy iteration is a simplex method on the dual LP ``max <weights, J>`` s.t.
+    ``J(x) <= cost(x,u) + gamma keep(x) E[J(x')]`` for allowed pairs. At its fixed point ``act``,
+    ``J`` (an exact linear solve) is dual feasible up to the reduced costs
+    ``rc = cost + gamma keep P J - J``, which are checked to be ``>= -LP_TOL``; the primal
+    ``q`` (the occupancy of ``act`` from ``weights``, another exact solve) is feasible and
+    complementary (``q > 0`` only where ``rc = 0``), so ``<cost, q> = <weights, J>`` is the LP
+    optimum with the same tolerance that HiGHS is given. Used for large models, where HiGHS'
+    basis factorisation of the two-dimensional grid structure fills in badly.
+    """
+    act, J, qvals = _policy_iteration_start(mdp, cost, allowed, keep_rows, start_actions)
+    n_s, n_a = mdp.n_states, mdp.n_actions
+    has_action = allowed.any(axis=1)
+    rc = qvals - J[:, None]
+    worst = float(np.min(np.where(allowed, rc, np.inf), initial=np.inf))
+    if worst < -LP_TOL * max(1.0, float(np.max(np.abs(J)))):
+        raise ProgramError(f"{problem}: policy iteration ended with a reduced cost of {worst!r}")
+    keep = np.where(has_action, 1.0 if keep_rows is None else keep_rows, 0.0)
+    rows = np.arange(n_s) * n_a + act
+    P_det = mdp.transitions_sa()[rows]
+    P_det = sp.diags(keep) @ P_det if sp.issparse(P_det) else keep[:, None] * P_det
+    occ = resolvent_solve(P_det, np.asarray(weights, dtype=np.float64), mdp.gamma, transpose=True)
+    q = np.zeros((n_s, n_a))
+    q[np.arange(n_s)[has_action], act[has_action]] = np.clip(occ[has_action], 0.0, None)
+    return q, float(np.dot(weights, J)), f"optimal (min reduced cost {worst:.2e})"
 
 
 def _policy_from_occupancy(q: np.ndarray, fallback: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -291,7 +390,9 @@ def _trivial(problem: str, pi_k: np.ndarray) -> LPResult:
                     "none", "trivial", "no initial mass on this region", LP_TOL)
 
 
-def solve_inside(mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep") -> LPResult:
+def solve_inside(
+    mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep", method: Method = "auto"
+) -> LPResult:
     r"""Problem (7): ``max E_{d_init}[1[F^{pi_k} <= 0] V^pi]`` s.t. ``E_{d_init}[1[F^{pi_k}<=0] F^pi] <= 0``.
 
     Why this LP is Problem (7): the objective is ``sum_x mu_I(x) V^pi(x) = <q, r>`` for the
@@ -315,14 +416,15 @@ def solve_inside(mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep") -> LP
     region = max_feasible_region(mdp)
     # Exact form of "q(x, .) = 0 at violating x": from I only pairs that keep X_max are usable.
     allowed = safe_actions(mdp, region) & region[:, None]
-    upper = np.where(allowed, np.inf, 0.0).ravel()
     start = np.argmax(np.where(allowed, pi_k + 1.0, 0.0), axis=1)  # pi_k's likeliest safe action
-    start = _policy_iteration_start(mdp, -mdp.r.ravel(), allowed, None, start)
-    q, fun, message = _solve_occupancy_lp(mdp, mu, -mdp.r.ravel(), upper, None, problem, start)
+    start, _, _ = _policy_iteration_start(mdp, -mdp.r.ravel(), allowed, None, start)
+    q, fun, solver, message = _solve_occupancy_lp(mdp, mu, -mdp.r.ravel(), allowed, None, problem,
+                                                  start, method)
     fallback = pi_k
     if unvisited == "optimal":
         weights = np.where(region, 1.0 / region.sum(), 0.0)
-        q_all, _, _ = _solve_occupancy_lp(mdp, weights, -mdp.r.ravel(), upper, None, problem, start)
+        q_all, *_ = _solve_occupancy_lp(mdp, weights, -mdp.r.ravel(), allowed, None, problem,
+                                        start, method)
         fallback, _ = _policy_from_occupancy(q_all, pi_k)
     elif unvisited != "keep":
         raise ValueError(f"unvisited must be 'keep' or 'optimal', got {unvisited!r}")
@@ -332,8 +434,7 @@ def solve_inside(mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep") -> LP
     optimum = -fun
     _check_objective(problem, objective, optimum)
     visited = reachable_set(mdp, pi, inside)
-    return LPResult(problem, pi, objective, optimum, q, visited, "highs-primal-simplex",
-                    "optimal", message, LP_TOL)
+    return LPResult(problem, pi, objective, optimum, q, visited, solver, "optimal", message, LP_TOL)
 
 
 def _enforce_safety(mdp: FiniteMDP, pi: np.ndarray, start: np.ndarray, problem: str) -> np.ndarray:
@@ -365,7 +466,9 @@ def _check_objective(problem: str, objective: float, optimum: float) -> None:
         )
 
 
-def solve_outside(mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep") -> LPResult:
+def solve_outside(
+    mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep", method: Method = "auto"
+) -> LPResult:
     r"""Problem (8): ``min E_{d_init}[1[F^{pi_k} > 0] F^pi]`` s.t. ``E_{d_init}[1[F^{pi_k} <= 0] F^pi] <= 0``.
 
     Why the constraint can be dropped: minimising the CDF is a discounted MDP (pay 1 at the first
@@ -378,13 +481,14 @@ def solve_outside(mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep") -> L
     occupancy ``q`` from ``mu_O`` gives ``sum_x mu_O(x) F^pi(x) = sum_{x: c(x)=1} sum_u q(x, u)``
     (the discounted probability of each first violation), so Problem (8) is ``min`` of that over
     the killed flow polytope. Since ``F* = 0`` on ``X_max``, a CDF-optimal policy uses only pairs
-    that keep ``X_max`` at the states of ``X_max`` it visits; the LP fixes the other pairs there at
-    0 (an exact reduction), so that differences of ``F`` far below the solver tolerance, such as
-    ``gamma^100``, cannot make the returned policy unsafe. The policy at violating states does not affect ``F`` and is left at
-    ``pi_k``. At visited states the LP's policy is CDF-optimal; with ``unvisited="keep"`` every
-    other state keeps ``pi_k``, which still satisfies the constraint (from ``I`` a path either
-    stays on ``pi_k``'s safe states or enters states where the policy is CDF-optimal, where
-    ``F* = 0``). The constraint is verified on supports and the objective evaluated exactly.
+    that keep ``X_max`` at the states of ``X_max`` it visits; the LP fixes the other pairs there
+    at 0 (an exact reduction), so that differences of ``F`` far below the solver tolerance, such
+    as ``gamma^100``, cannot make the returned policy unsafe. The policy at violating states does
+    not affect ``F`` and is left at ``pi_k``. At visited states the LP's policy is CDF-optimal;
+    with ``unvisited="keep"`` every other state keeps ``pi_k``, which still satisfies the
+    constraint (from ``I`` a path either stays on ``pi_k``'s safe states or enters states where
+    the policy is CDF-optimal, where ``F* = 0``). The constraint is verified on supports and the
+    objective evaluated exactly.
     """
     pi_k = as_policy(mdp, pi_k, "pi_k")
     problem = "Problem (8)"
@@ -399,14 +503,13 @@ def solve_outside(mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep") -> L
     region = max_feasible_region(mdp)
     # Exact: F* = 0 on X_max, so a CDF-optimal policy uses only pairs that keep X_max there.
     allowed = ~(region[:, None] & ~safe_actions(mdp, region))
-    upper = np.where(allowed, np.inf, 0.0).ravel()
     start = np.argmax(np.where(allowed, pi_k + 1.0, 0.0), axis=1)
-    start = _policy_iteration_start(mdp, cost, allowed, keep, start)
-    q, fun, message = _solve_occupancy_lp(mdp, mu, cost, upper, keep, problem, start)
+    start, _, _ = _policy_iteration_start(mdp, cost, allowed, keep, start)
+    q, fun, solver, message = _solve_occupancy_lp(mdp, mu, cost, allowed, keep, problem, start, method)
     fallback = pi_k
     if unvisited == "optimal":
         weights = np.full(mdp.n_states, 1.0 / mdp.n_states)
-        q_all, _, _ = _solve_occupancy_lp(mdp, weights, cost, upper, keep, problem, start)
+        q_all, *_ = _solve_occupancy_lp(mdp, weights, cost, allowed, keep, problem, start, method)
         q_all[mdp.violating] = 0.0
         fallback, _ = _policy_from_occupancy(q_all, pi_k)
     elif unvisited != "keep":
@@ -417,8 +520,7 @@ def solve_outside(mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep") -> L
     objective = float(mu @ cdf(mdp, pi))
     _check_objective(problem, objective, fun)
     visited = reachable_set(mdp, pi, outside)
-    return LPResult(problem, pi, objective, fun, q, visited, "highs-primal-simplex",
-                    "optimal", message, LP_TOL)
+    return LPResult(problem, pi, objective, fun, q, visited, solver, "optimal", message, LP_TOL)
 
 
 def _objective_10(mdp: FiniteMDP, region_k: np.ndarray, v: np.ndarray, f: np.ndarray):
@@ -427,7 +529,9 @@ def _objective_10(mdp: FiniteMDP, region_k: np.ndarray, v: np.ndarray, f: np.nda
     return float(inside @ v), float(outside @ f), float(inside @ f)
 
 
-def region_wise_step(mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep") -> RegionWiseStep:
+def region_wise_step(
+    mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep", method: Method = "auto"
+) -> RegionWiseStep:
     r"""One region-wise step: ``pi_{k+1}`` of Eq. (9) and the values of Problems (7), (8), (10).
 
     ``pi_{k+1} = pi_in`` on ``R^{pi_in}(X_init ∩ X^{pi_k})`` and ``pi_out`` elsewhere, with
@@ -438,8 +542,8 @@ def region_wise_step(mdp: FiniteMDP, pi_k: Any, unvisited: Unvisited = "keep") -
     """
     pi_k = as_policy(mdp, pi_k, "pi_k")
     region_k = feasible_region(mdp, pi_k)
-    inside = solve_inside(mdp, pi_k, unvisited)
-    outside = solve_outside(mdp, pi_k, unvisited)
+    inside = solve_inside(mdp, pi_k, unvisited, method)
+    outside = solve_outside(mdp, pi_k, unvisited, method)
     shared = inside.visited
     pi_next = np.where(shared[:, None], inside.policy, outside.policy)
     region_next = feasible_region(mdp, pi_next)
@@ -474,6 +578,7 @@ def feasible_policy_iteration(
     pi_0: Any,
     max_iter: int = 50,
     unvisited: Unvisited = "keep",
+    method: Method = "auto",
     tol: float = OBJECTIVE_ATOL,
     verbose: bool = False,
 ) -> FPIResult:
@@ -492,7 +597,7 @@ def feasible_policy_iteration(
     steps: list[RegionWiseStep] = []
     converged = False
     for k in range(max_iter):
-        step = region_wise_step(mdp, iterates[-1].policy, unvisited)
+        step = region_wise_step(mdp, iterates[-1].policy, unvisited, method)
         steps.append(step)
         current = iterates[-1]
         nxt = _iterate(mdp, k + 1, step.policy)

@@ -278,7 +278,11 @@ def mdp_arrays(draw, min_states: int = 2, max_states: int = 6, min_actions: int 
     viol = draw(st.lists(st.integers(0, n_s - 1), min_size=n_viol, max_size=n_viol, unique=True))
     c = np.zeros(n_s)
     c[viol] = 1.0
-    d_init = draw(distributions(n_s, n_s))
+    # d_init: weights 0-3 on every state (so several initial states are common), at least one > 0.
+    w = np.array(draw(st.lists(st.integers(0, 3), min_size=n_s, max_size=n_s)), dtype=np.float64)
+    if w.sum() == 0:
+        w[draw(st.integers(0, n_s - 1))] = 1.0
+    d_init = w / w.sum()
     r = np.array(draw(st.lists(st.integers(-4, 4), min_size=n_s * n_a, max_size=n_s * n_a)),
                  dtype=np.float64).reshape(n_s, n_a) / 2.0
     gamma = draw(st.sampled_from(GAMMAS))
