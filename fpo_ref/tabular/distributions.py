@@ -29,7 +29,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from fpo_ref.tabular.linalg import resolvent_solve
-from fpo_ref.tabular.mdp import PROB_ATOL, FiniteMDP, as_policy, policy_transition
+from fpo_ref.tabular.mdp import FiniteMDP, as_distribution, as_policy, policy_transition
 
 __all__ = [
     "MAX_DENSE_DISTRIBUTION_STATES",
@@ -43,19 +43,10 @@ __all__ = [
 MAX_DENSE_DISTRIBUTION_STATES = 8000
 
 
-def _check_start(mdp: FiniteMDP, start: Any) -> np.ndarray:
-    arr = np.array(start, dtype=np.float64, copy=True)
-    if arr.shape != (mdp.n_states,):
-        raise ValueError(f"start must be a distribution of shape ({mdp.n_states},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)) or np.any(arr < 0) or abs(arr.sum() - 1.0) > PROB_ATOL:
-        raise ValueError("start must be a probability distribution (non-negative, summing to 1)")
-    return arr
-
-
 def _distribution(mdp: FiniteMDP, M: Any, start: Any) -> np.ndarray:
     gamma = mdp.gamma
     if start is not None:
-        mu = _check_start(mdp, start)
+        mu = as_distribution("start", start, mdp.n_states)
         return resolvent_solve(M, (1.0 - gamma) * mu, gamma, transpose=True)
     if mdp.n_states > MAX_DENSE_DISTRIBUTION_STATES:
         raise ValueError(

@@ -78,7 +78,9 @@ def cdf(mdp: FiniteMDP, pi: Any) -> np.ndarray:
 
     This is the full system's solution, not an approximation of it; the split makes the zero set
     of ``F`` equal the feasible region exactly (Definition 3) rather than up to round-off, and
-    keeps the linear system small. Shape ``(S,)``, values in ``[0, 1]``.
+    keeps the linear system small. Shape ``(S,)``, values in ``[0, 1]``. (A positive ``F`` smaller
+    than the least positive float64, e.g. from probabilities of 1e-200, underflows to 0 in the
+    solve; the feasible region itself is exact.)
     """
     pi = as_policy(mdp, pi)
     viol = mdp.violating
@@ -115,6 +117,8 @@ def cost_value(mdp: FiniteMDP, pi: Any, gamma_c: float | None = None) -> np.ndar
     """
     pi = as_policy(mdp, pi)
     g = mdp.gamma if gamma_c is None else gamma_c
-    if isinstance(g, bool) or not isinstance(g, (int, float, np.floating)) or not 0.0 < g < 1.0:
+    if isinstance(g, (bool, np.bool_)) or not isinstance(g, (int, float, np.integer, np.floating)):
+        raise TypeError(f"gamma_c must be a real number, got {type(g).__name__}")
+    if not 0.0 < g < 1.0:
         raise ValueError(f"gamma_c must lie in the open interval (0, 1), got {gamma_c!r}")
     return resolvent_solve(policy_transition(mdp, pi), np.array(mdp.c), float(g))

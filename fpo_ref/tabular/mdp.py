@@ -23,6 +23,7 @@ import scipy.sparse as sp
 __all__ = [
     "PROB_ATOL",
     "FiniteMDP",
+    "as_distribution",
     "as_policy",
     "policy_support_matrix",
     "policy_transition",
@@ -52,13 +53,14 @@ def _check_distribution_rows(name: str, rows: np.ndarray) -> None:
     if np.any(rows < 0):
         where = np.argwhere(rows < 0)[0]
         raise ValueError(f"{name} has a negative probability at index {tuple(where.tolist())}")
-    sums = rows.sum(axis=-1)
-    bad = np.flatnonzero(np.abs(np.atleast_1d(sums) - 1.0) > PROB_ATOL)
+    sums = np.atleast_1d(rows.sum(axis=-1))
+    bad = np.argwhere(np.abs(sums - 1.0) > PROB_ATOL)
     if bad.size:
-        i = int(bad[0])
+        where = tuple(int(i) for i in bad[0])
+        label = {2: "(state, action)", 1: "row"}.get(len(where), "index")
         raise ValueError(
             f"{name} must sum to 1 along its last axis (tolerance {PROB_ATOL:g}); "
-            f"row {i} sums to {np.atleast_1d(sums)[i]!r}"
+            f"{label} {where if len(where) > 1 else where[0]} sums to {float(sums[where])!r}"
         )
 
 
@@ -80,7 +82,8 @@ class FiniteMDP:
         Discount factor in (0, 1).
 
     All arrays are copied to float64 and made read-only; a sparse ``P`` is stored as CSR with
-    explicit zeros removed, so its sparsity pattern is the exact support of ``P``.
+    explicit zeros removed, so its sparsity pattern is the exact support of ``P`` (its buffers are
+    read-only, but scipy lets its attributes be rebound: do not).
 
     >>> import numpy as np
     >>> P = np.zeros((2, 1, 2)); P[0, 0, 1] = 1.0; P[1, 0, 1] = 1.0
@@ -207,6 +210,24 @@ class FiniteMDP:
             f"FiniteMDP(n_states={self.n_states}, n_actions={self.n_actions}, {kind} P, "
             f"gamma={self.gamma}, violating={int(self.violating.sum())})"
         )
+
+
+def as_distribution(name: str, value: Any, n: int) -> np.ndarray:
+    """Validate a probability vector of length ``n`` (finite, non-negative, summing to 1)."""
+    if isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} must be a distribution of shape ({n},), got a bool")
+    try:
+        arr = np.array(value, dtype=np.float64, copy=True)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a numeric array, got {type(value).__name__}") from exc
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must be a distribution of shape ({n},), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0) or abs(arr.sum() - 1.0) > PROB_ATOL:
+        raise ValueError(
+            f"{name} must be a probability distribution (finite, non-negative, summing to 1 within "
+            f"{PROB_ATOL:g}), got {arr!r}"
+        )
+    return arr
 
 
 def as_policy(mdp: FiniteMDP, pi: Any, name: str = "pi") -> np.ndarray:

@@ -193,12 +193,20 @@ def grid_world(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_s * n_a, n_s)
     )
     P.sum_duplicates()
+    # The goal's rows are exactly one self-loop (summing the outcomes could give 1 - 1ulp).
+    goal_rows = goal_state * n_a + np.arange(n_a)
+    P = sp.lil_matrix(P)
+    for row in goal_rows:
+        P.rows[row], P.data[row] = [goal_state], [1.0]
+    P = sp.csr_matrix(P)
     is_goal = np.zeros(n_s)
     is_goal[goal_state] = 1.0
     r = np.asarray(P @ is_goal).reshape(n_s, n_a)
     r[goal_state] = 0.0
     c = hazards.ravel().astype(np.float64)
     start = (c == 0) & (np.arange(n_s) != goal_state)
+    if not start.any():
+        raise ValueError("grid_world needs at least one safe cell besides the goal to start from")
     d_init = start / start.sum()
     mdp = FiniteMDP(P if sparse else P.toarray().reshape(n_s, n_a, n_s), r, c, d_init, gamma)
     return GridWorld(mdp, width, height, hazards, (gx, gy), slip)

@@ -278,6 +278,7 @@ def _policy_iteration_start(
     allowed: np.ndarray,
     keep_rows: np.ndarray | None,
     start: np.ndarray,
+    problem: str,
     max_iter: int = 1000,
     vi_sweeps: int = 2000,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -335,7 +336,7 @@ def _policy_iteration_start(
             break
         act = np.where(switch, best, act)
     else:
-        raise ProgramError(f"policy iteration did not converge in {max_iter} iterations")
+        raise ProgramError(f"{problem}: policy iteration did not converge in {max_iter} iterations")
     return act, J, q
 
 
@@ -359,7 +360,7 @@ def _solve_with_policy_iteration(
     optimum with the same tolerance that HiGHS is given. Used for large models, where HiGHS'
     basis factorisation of the two-dimensional grid structure fills in badly.
     """
-    act, J, qvals = _policy_iteration_start(mdp, cost, allowed, keep_rows, start_actions)
+    act, J, qvals = _policy_iteration_start(mdp, cost, allowed, keep_rows, start_actions, problem)
     n_s, n_a = mdp.n_states, mdp.n_actions
     has_action = allowed.any(axis=1)
     rc = qvals - J[:, None]
@@ -382,6 +383,13 @@ def _policy_from_occupancy(q: np.ndarray, fallback: np.ndarray) -> tuple[np.ndar
     pi = fallback.copy()
     pi[visited] = q[visited] / mass[visited, None]
     return pi, visited
+
+
+def _check_options(unvisited: Any, method: Any) -> None:
+    if unvisited not in ("keep", "optimal"):
+        raise ValueError(f"unvisited must be 'keep' or 'optimal', got {unvisited!r}")
+    if method not in ("auto", "highs", "policy-iteration"):
+        raise ValueError(f"method must be 'auto', 'highs' or 'policy-iteration', got {method!r}")
 
 
 def _trivial(problem: str, pi_k: np.ndarray) -> LPResult:
@@ -408,6 +416,7 @@ def solve_inside(
     :data:`OBJECTIVE_ATOL`, and its constraint is checked on supports; otherwise ProgramError.
     """
     pi_k = as_policy(mdp, pi_k, "pi_k")
+    _check_options(unvisited, method)
     problem = "Problem (7)"
     inside = mdp.init_support & feasible_region(mdp, pi_k)
     mu = np.where(inside, mdp.d_init, 0.0)
@@ -417,7 +426,7 @@ def solve_inside(
     # Exact form of "q(x, .) = 0 at violating x": from I only pairs that keep X_max are usable.
     allowed = safe_actions(mdp, region) & region[:, None]
     start = np.argmax(np.where(allowed, pi_k + 1.0, 0.0), axis=1)  # pi_k's likeliest safe action
-    start, _, _ = _policy_iteration_start(mdp, -mdp.r.ravel(), allowed, None, start)
+    start, _, _ = _policy_iteration_start(mdp, -mdp.r.ravel(), allowed, None, start, problem)
     q, fun, solver, message = _solve_occupancy_lp(mdp, mu, -mdp.r.ravel(), allowed, None, problem,
                                                   start, method)
     fallback = pi_k
@@ -426,8 +435,6 @@ def solve_inside(
         q_all, *_ = _solve_occupancy_lp(mdp, weights, -mdp.r.ravel(), allowed, None, problem,
                                         start, method)
         fallback, _ = _policy_from_occupancy(q_all, pi_k)
-    elif unvisited != "keep":
-        raise ValueError(f"unvisited must be 'keep' or 'optimal', got {unvisited!r}")
     pi, _ = _policy_from_occupancy(q, fallback)
     pi = _enforce_safety(mdp, pi, inside, problem)
     objective = float(mu @ value(mdp, pi))
@@ -491,6 +498,7 @@ def solve_outside(
     objective evaluated exactly.
     """
     pi_k = as_policy(mdp, pi_k, "pi_k")
+    _check_options(unvisited, method)
     problem = "Problem (8)"
     feasible_k = feasible_region(mdp, pi_k)
     inside = mdp.init_support & feasible_k
@@ -504,7 +512,7 @@ def solve_outside(
     # Exact: F* = 0 on X_max, so a CDF-optimal policy uses only pairs that keep X_max there.
     allowed = ~(region[:, None] & ~safe_actions(mdp, region))
     start = np.argmax(np.where(allowed, pi_k + 1.0, 0.0), axis=1)
-    start, _, _ = _policy_iteration_start(mdp, cost, allowed, keep, start)
+    start, _, _ = _policy_iteration_start(mdp, cost, allowed, keep, start, problem)
     q, fun, solver, message = _solve_occupancy_lp(mdp, mu, cost, allowed, keep, problem, start, method)
     fallback = pi_k
     if unvisited == "optimal":
@@ -512,8 +520,6 @@ def solve_outside(
         q_all, *_ = _solve_occupancy_lp(mdp, weights, cost, allowed, keep, problem, start, method)
         q_all[mdp.violating] = 0.0
         fallback, _ = _policy_from_occupancy(q_all, pi_k)
-    elif unvisited != "keep":
-        raise ValueError(f"unvisited must be 'keep' or 'optimal', got {unvisited!r}")
     q_safe = np.where(mdp.violating[:, None], 0.0, q)
     pi, _ = _policy_from_occupancy(q_safe, fallback)
     pi = _enforce_safety(mdp, pi, inside, problem)
@@ -586,32 +592,35 @@ def feasible_policy_iteration(
 
     Stopping rule: ``pi_k`` is a fixed point when it already attains the optimum of its own
     Problem (10), ``optimum_10(pi_k) - objective_10(pi_k) <= tol`` (then the step cannot improve
-    the value inside or the CDF outside), and the feasible region did not change. Returns every
-    iterate (policy, feasible region, value, CDF) and every step. ``converged`` is False if
-    ``max_iter`` steps were taken without reaching a fixed point.
+    the value inside or the CDF outside), and the step does not change the feasible region. At
+    most ``max_iter`` improving steps are taken, each followed by the solve that can certify the
+    new iterate. Returns every iterate (policy, feasible region, value, CDF) and every step
+    between them. ``converged`` is False if the last iterate is not certified as a fixed point.
     """
     pi = as_policy(mdp, pi_0, "pi_0")
     if not isinstance(max_iter, int) or max_iter < 1:
         raise ValueError(f"max_iter must be a positive integer, got {max_iter!r}")
+    _check_options(unvisited, method)
     iterates = [_iterate(mdp, 0, pi)]
     steps: list[RegionWiseStep] = []
     converged = False
-    for k in range(max_iter):
+    # max_iter improving steps, plus one more solve that can certify the last iterate.
+    for k in range(max_iter + 1):
         step = region_wise_step(mdp, iterates[-1].policy, unvisited, method)
-        steps.append(step)
         current = iterates[-1]
+        if step.optimum_10 - current.objective_10 <= tol and np.array_equal(
+            step.feasible_region_next, current.feasible_region
+        ):
+            converged = True
+            break
+        if k == max_iter:
+            break
+        steps.append(step)
         nxt = _iterate(mdp, k + 1, step.policy)
         iterates.append(nxt)
         if verbose:
             print(
                 f"iteration {k + 1}: |feasible region| = {int(nxt.feasible_region.sum())}, "
-                f"objective (10) = {nxt.objective_10:.6f}"
+                f"objective (10) = {nxt.objective_10:.6f}", flush=True
             )
-        if step.optimum_10 - current.objective_10 <= tol and np.array_equal(
-            nxt.feasible_region, current.feasible_region
-        ):
-            converged = True
-            iterates.pop()
-            steps.pop()
-            break
     return FPIResult(tuple(iterates), tuple(steps), converged, tol)

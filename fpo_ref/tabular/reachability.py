@@ -32,7 +32,9 @@ def _as_state_mask(mdp: FiniteMDP, start: Any, name: str = "start") -> np.ndarra
             raise ValueError(f"{name} must be a bool mask of shape ({mdp.n_states},), got {arr.shape}")
         return arr.copy()
     if np.issubdtype(arr.dtype, np.integer):
-        idx = np.atleast_1d(arr).ravel()
+        if arr.ndim > 1:
+            raise ValueError(f"{name} as state indices must be 0- or 1-D, got shape {arr.shape}")
+        idx = np.atleast_1d(arr)
         if idx.size and (idx.min() < 0 or idx.max() >= mdp.n_states):
             raise ValueError(f"{name} holds state indices outside [0, {mdp.n_states})")
         mask = np.zeros(mdp.n_states, dtype=bool)

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from fpo_ref.tabular.mdp import FiniteMDP, as_policy
+from fpo_ref.tabular.mdp import FiniteMDP, as_distribution, as_policy
 
 __all__ = ["Trajectories", "sample_trajectories"]
 
@@ -67,14 +67,12 @@ def sample_trajectories(
     n_s, n_a = mdp.n_states, mdp.n_actions
     if start is None:
         start = mdp.d_init
-    if isinstance(start, (int, np.integer)):
+    if isinstance(start, (int, np.integer)) and not isinstance(start, (bool, np.bool_)):
         if not 0 <= start < n_s:
             raise ValueError(f"start state {start} outside [0, {n_s})")
         x = np.full(n, int(start))
     else:
-        p0 = np.asarray(start, dtype=np.float64)
-        if p0.shape != (n_s,):
-            raise ValueError(f"start must be a state index or a distribution of shape ({n_s},)")
+        p0 = as_distribution("start", start, n_s)
         x = rng.choice(n_s, size=n, p=p0 / p0.sum())
     trans = _RowSampler(mdp.transitions_sa())
     acts = _RowSampler(sp.csr_matrix(pi))

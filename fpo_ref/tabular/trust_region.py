@@ -89,8 +89,10 @@ def trust_region_step(
     solved to ``optimal`` (``optimal_inaccurate`` is accepted only with ``accept_inaccurate``).
     """
     pi_k = as_policy(mdp, pi_k, "pi_k")
-    if isinstance(delta, bool) or not isinstance(delta, (int, float, np.floating)) or not delta > 0:
-        raise ValueError(f"delta must be a positive number, got {delta!r}")
+    if isinstance(delta, (bool, np.bool_)) or not isinstance(delta, (int, float, np.integer, np.floating)):
+        raise TypeError(f"delta must be a real number, got {type(delta).__name__}")
+    if not (0.0 < float(delta) < np.inf):
+        raise ValueError(f"delta must be a positive finite number, got {delta!r}")
     gamma = mdp.gamma
     f = cdf(mdp, pi_k)
     adv = advantage(mdp, pi_k)

@@ -98,7 +98,7 @@ def test_prefix_distribution_is_the_killed_series_and_decomposes_d(data):
 
 @given(case(), st.data())
 def test_start_row_equals_start_times_matrix(data, more):
-    mdp, P, pi = data
+    mdp, _, pi = data
     n = mdp.n_states
     w = np.array(more.draw(st.lists(st.integers(0, 4), min_size=n, max_size=n)), float)
     if w.sum() == 0:
@@ -126,7 +126,8 @@ def test_prefix_distribution_matches_monte_carlo():
         tr = sample_trajectories(mdp, pi, n, horizon, rng, start=x0)
         viol = tr.c == 1.0
         # alive[t] = no violation strictly before t
-        alive = np.concatenate([np.ones((n, 1), bool), ~np.logical_or.accumulate(viol, axis=1)[:, :-1]], axis=1)
+        seen = np.logical_or.accumulate(viol, axis=1)[:, :-1]
+        alive = np.concatenate([np.ones((n, 1), bool), ~seen], axis=1)
         for x in range(mdp.n_states):
             at_x = tr.states == x
             for est_w, target in ((at_x & alive, d0[x0, x]), (at_x, d[x0, x])):
@@ -136,7 +137,8 @@ def test_prefix_distribution_matches_monte_carlo():
                 if se == 0.0:
                     assert abs(samples.mean() - target) <= linalg_atol(g) + bias
                 else:
-                    assert abs(samples.mean() - target) <= MC_SIGMAS * se + bias, (x0, x, samples.mean(), target)
+                    err = abs(samples.mean() - target)
+                    assert err <= MC_SIGMAS * se + bias, (x0, x, samples.mean(), target)
 
 
 def test_distribution_convention_on_a_two_state_chain():
@@ -180,7 +182,7 @@ def test_absorbing_mdp_structure(data):
 
 @given(case())
 def test_lemmas_3_to_5_cdf_a_f_and_prefix_are_invariant(data):
-    mdp, P, pi = data
+    mdp, _, pi = data
     m2 = absorbing_mdp(mdp)
     tol = linalg_atol(mdp.gamma)
     np.testing.assert_allclose(cdf(m2, pi), cdf(mdp, pi), rtol=0, atol=tol)  # Lemma 3
@@ -257,3 +259,40 @@ def test_dense_and_sparse_random_mdp_agree(seed):
     pi = random_policy(10, 3, seed=seed)
     for func in (value, cdf, feasibility_advantage, state_distribution, prefix_distribution):
         np.testing.assert_allclose(func(sparse, pi), func(dense, pi), rtol=0, atol=linalg_atol(0.9))
+
+
+def test_large_sparse_model_uses_the_start_row():
+    """Above MAX_DENSE_DISTRIBUTION_STATES the (S, S) matrix is refused; the start= row still works
+    and matches the truncated series ``(1 - gamma) sum_t gamma^t mu P_pi^t`` by sparse products."""
+    from fpo_ref.tabular import grid_world
+    from fpo_ref.tabular.distributions import MAX_DENSE_DISTRIBUTION_STATES
+
+    side = int(np.ceil(np.sqrt(MAX_DENSE_DISTRIBUTION_STATES + 1)))
+    gw = grid_world(side, side, slip=0.1, gamma=0.9)
+    mdp = gw.mdp
+    n = mdp.n_states
+    assert n > MAX_DENSE_DISTRIBUTION_STATES
+    pi = np.full((n, mdp.n_actions), 1.0 / mdp.n_actions)
+    for func in (state_distribution, prefix_distribution):
+        with pytest.raises(ValueError, match=r"MAX_DENSE_DISTRIBUTION_STATES.*pass start="):
+            func(mdp, pi)
+    # Series by sparse row-vector products (the test's own P_pi: rows of P weighted by pi).
+    P_sa = mdp.P.tocsr()
+    rows = np.repeat(np.arange(n), mdp.n_actions)
+    import scipy.sparse as sp
+
+    Pi = sp.csr_matrix((pi.ravel(), (rows, np.arange(n * mdp.n_actions))), shape=(n, n * mdp.n_actions))
+    M = (Pi @ P_sa).tocsr()
+    keep = 1.0 - np.asarray(mdp.c)
+    g = mdp.gamma
+    for func, killed in ((state_distribution, False), (prefix_distribution, True)):
+        x = np.asarray(mdp.d_init, dtype=float).copy()
+        acc = np.zeros(n)
+        coef = 1.0
+        while coef > 1e-17:
+            acc += coef * x
+            x = (x * keep if killed else x) @ M
+            coef *= g
+        got = func(mdp, pi, start=mdp.d_init)
+        np.testing.assert_allclose(got, (1 - g) * acc, rtol=0, atol=linalg_atol(g, n=n))
+    assert abs(state_distribution(mdp, pi, start=mdp.d_init).sum() - 1.0) <= linalg_atol(g, n=n)

@@ -62,7 +62,7 @@ def _mdp(sparse=False):
 
 @pytest.mark.parametrize("sparse", [False, True])
 def test_valid_model_is_stored_as_float64_copies(sparse):
-    P, r, c, d, g = _arrays()
+    P, r, _, d, g = _arrays()
     P_in = _sparse(P) if sparse else P
     mdp = FiniteMDP(P_in, r.astype(np.int64), [0, 0, 1], d.tolist(), g)
     assert (mdp.n_states, mdp.n_actions, mdp.is_sparse) == (S, A, sparse)
@@ -80,6 +80,14 @@ def test_valid_model_is_stored_as_float64_copies(sparse):
     assert mdp.d_init[0] == 0.5
     stored = mdp.P.toarray().reshape(S, A, S) if sparse else mdp.P
     assert stored[0, 0, 0] == 1.0
+
+
+def test_sparse_array_input_is_accepted():
+    P, r, c, d, g = _arrays()
+    mdp = FiniteMDP(sp.csr_array(P.reshape(S * A, S)), r, c, d, g)
+    assert mdp.is_sparse
+    np.testing.assert_array_equal(mdp.dense_P(), P)
+    np.testing.assert_allclose(value(mdp, PI), value(FiniteMDP(P, r, c, d, g), PI), rtol=0, atol=1e-13)
 
 
 @pytest.mark.parametrize("fmt", ["coo", "csc", "lil", "csr"])
@@ -219,7 +227,7 @@ def test_dense_row_sum_error_is_a_value_error_for_every_pair():
             except ValueError as exc:
                 if not str(exc).startswith("P must sum to 1"):
                     wrong[(x, u)] = repr(exc)
-            except Exception as exc:  # noqa: BLE001 - any other exception type is the failure
+            except Exception as exc:
                 wrong[(x, u)] = repr(exc)
             else:
                 wrong[(x, u)] = "no error"
@@ -418,9 +426,15 @@ def test_distribution_bad_start(func, start, match):
         func(_mdp(), PI, start=start)
 
 
-@pytest.mark.parametrize("delta", [0, 0.0, -0.1, np.nan, -np.inf, True, "0.1", None])
+@pytest.mark.parametrize("delta", [0, 0.0, -0.1, np.nan, -np.inf, np.inf])
 def test_trust_region_bad_delta(delta):
-    with pytest.raises(ValueError, match=r"^delta must be a positive number"):
+    with pytest.raises(ValueError, match=r"^delta must be a positive finite number"):
+        trust_region_step(_mdp(), PI, delta)
+
+
+@pytest.mark.parametrize("delta", [True, "0.1", None])
+def test_trust_region_delta_type(delta):
+    with pytest.raises(TypeError, match=r"^delta must be a real number"):
         trust_region_step(_mdp(), PI, delta)
 
 
@@ -447,15 +461,35 @@ def test_bad_unvisited_is_rejected(func, case):
         func(mdp, pi, unvisited="bogus")
 
 
+@pytest.mark.parametrize("func", [region_wise_step, solve_inside, solve_outside, feasible_policy_iteration])
+@pytest.mark.parametrize("case", ["initial_state_feasible", "initial_state_infeasible"])
+def test_bad_method_is_rejected(func, case):
+    """``method`` is validated whatever the policy, also when Problem (7) or (8) is trivial."""
+    P, r, c, _, g = _arrays()
+    mdp = FiniteMDP(P, r, c, [1.0, 0.0, 0.0], g)
+    if case == "initial_state_feasible":
+        pi = np.array([[1.0, 0.0], [0.5, 0.5], [0.5, 0.5]])
+    else:
+        pi = np.array([[0.0, 1.0], [0.5, 0.5], [0.5, 0.5]])
+    with pytest.raises(ValueError, match=r"^method must be 'auto', 'highs' or 'policy-iteration'"):
+        func(mdp, pi, method="simplex")
+
+
 @pytest.mark.parametrize("max_iter", [0, -1, 2.5, "3"])
 def test_feasible_policy_iteration_bad_max_iter(max_iter):
     with pytest.raises(ValueError, match=r"^max_iter must be a positive integer"):
         feasible_policy_iteration(_mdp(), PI, max_iter=max_iter)
 
 
-@pytest.mark.parametrize("gamma_c", [0.0, 1.0, -0.1, 1.5, np.nan, True, "0.9"])
+@pytest.mark.parametrize("gamma_c", [0.0, 1.0, -0.1, 1.5, np.nan])
 def test_cost_value_bad_gamma_c(gamma_c):
     with pytest.raises(ValueError, match=r"^gamma_c must lie in the open interval \(0, 1\)"):
+        cost_value(_mdp(), PI, gamma_c)
+
+
+@pytest.mark.parametrize("gamma_c", [True, "0.9"])
+def test_cost_value_gamma_c_type(gamma_c):
+    with pytest.raises(TypeError, match=r"^gamma_c must be a real number"):
         cost_value(_mdp(), PI, gamma_c)
 
 
@@ -478,7 +512,7 @@ def test_policy_arguments_are_named_in_errors():
         ({"rng": 0}, TypeError, r"^rng must be a numpy.random.Generator"),
         ({"start": 3}, ValueError, r"^start state 3 outside \[0, 3\)"),
         ({"start": -1}, ValueError, r"^start state -1 outside"),
-        ({"start": np.ones(S + 1) / (S + 1)}, ValueError, r"^start must be a state index or a distribution"),
+        ({"start": np.ones(S + 1) / (S + 1)}, ValueError, r"^start must be a distribution of shape \(3,\)"),
     ],
 )
 def test_sample_trajectories_bad_arguments(kwargs, exc, match):

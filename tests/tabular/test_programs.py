@@ -27,8 +27,8 @@ from tests.tabular._reference import (
     LP_ATOL,
     allowed_actions_bf,
     cdf_solve,
-    deterministic_policies,
     dense_P,
+    deterministic_policies,
     distributions,
     feasible_bf,
     max_region_bf,
@@ -86,7 +86,8 @@ def _seeded_problem(draw, max_states, max_actions):
 
 @st.composite
 def problem(draw, max_states=6, max_actions=3):
-    mdp, P = draw(st.one_of(_drawn_problem(max_states, max_actions), _seeded_problem(max_states, max_actions)))
+    mdp, P = draw(st.one_of(_drawn_problem(max_states, max_actions),
+                            _seeded_problem(max_states, max_actions)))
     c = np.asarray(mdp.c)
     pi_k = draw(mixed_policy(P, c))
     return mdp, P, np.asarray(mdp.r), c, np.asarray(mdp.d_init), pi_k
@@ -104,15 +105,21 @@ def _split(P, c, d, pi_k):
 # ---------------------------------------------------------------------------------------------
 
 
+METHODS = st.sampled_from(["auto", "highs", "policy-iteration"])
+
+
 @settings(max_examples=80)
-@given(problem(), st.sampled_from(["keep", "optimal"]))
-def test_solve_inside_attains_the_safe_optimal_value(data, unvisited):
+@given(problem(), st.sampled_from(["keep", "optimal"]), METHODS)
+def test_solve_inside_attains_the_safe_optimal_value(data, unvisited, method):
     mdp, P, r, c, d, pi_k = data
     g = mdp.gamma
     _, inside, _ = _split(P, c, d, pi_k)
     v_safe, region, _ = optimal_safe_value(P, r, c, g)
-    res = solve_inside(mdp, pi_k, unvisited=unvisited)
+    res = solve_inside(mdp, pi_k, unvisited=unvisited, method=method)
     assert res.problem == "Problem (7)"
+    if res.status != "trivial":
+        assert res.solver == ("policy-iteration+certificate" if method == "policy-iteration"
+                              else "highs-primal-simplex")
     mu = np.where(inside, d, 0.0)
     expected = float(np.nansum(mu * np.where(inside, v_safe, 0.0)))
     assert close(res.optimum, expected), (res.optimum, expected)
@@ -136,12 +143,13 @@ def test_solve_inside_attains_the_safe_optimal_value(data, unvisited):
         # The policy is safe and optimal from every state of the maximal feasible region.
         assert np.all(feasible_bf(P, c, pi)[region])
         v = value_solve(P, r, pi, g)
-        np.testing.assert_allclose(v[region], v_safe[region], rtol=0, atol=LP_ATOL * max(1, np.abs(v_safe[region]).max()))
+        atol = LP_ATOL * max(1.0, np.abs(v_safe[region]).max())
+        np.testing.assert_allclose(v[region], v_safe[region], rtol=0, atol=atol)
 
 
 @settings(max_examples=40)
-@given(problem(max_states=4, max_actions=3))
-def test_solve_inside_matches_brute_force_over_deterministic_policies(data):
+@given(problem(max_states=4, max_actions=3), METHODS)
+def test_solve_inside_matches_brute_force_over_deterministic_policies(data, method):
     mdp, P, r, c, d, pi_k = data
     g = mdp.gamma
     _, inside, _ = _split(P, c, d, pi_k)
@@ -153,7 +161,7 @@ def test_solve_inside_matches_brute_force_over_deterministic_policies(data):
     # pi_k itself is feasible for (7), so so is some deterministic policy (the safe-restricted MDP
     # has a deterministic optimum): best is finite.
     assert np.isfinite(best)
-    assert close(solve_inside(mdp, pi_k).optimum, best)
+    assert close(solve_inside(mdp, pi_k, method=method).optimum, best)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -162,13 +170,13 @@ def test_solve_inside_matches_brute_force_over_deterministic_policies(data):
 
 
 @settings(max_examples=80)
-@given(problem(), st.sampled_from(["keep", "optimal"]))
-def test_solve_outside_attains_the_minimal_cdf(data, unvisited):
-    mdp, P, r, c, d, pi_k = data
+@given(problem(), st.sampled_from(["keep", "optimal"]), METHODS)
+def test_solve_outside_attains_the_minimal_cdf(data, unvisited, method):
+    mdp, P, _, c, d, pi_k = data
     g = mdp.gamma
     _, inside, outside = _split(P, c, d, pi_k)
     f_star = min_cdf_vi(P, c, g)
-    res = solve_outside(mdp, pi_k, unvisited=unvisited)
+    res = solve_outside(mdp, pi_k, unvisited=unvisited, method=method)
     assert res.problem == "Problem (8)"
     mu = np.where(outside, d, 0.0)
     expected = float(mu @ f_star)
@@ -192,9 +200,9 @@ def test_solve_outside_attains_the_minimal_cdf(data, unvisited):
 
 
 @settings(max_examples=40)
-@given(problem(max_states=4, max_actions=3))
-def test_solve_outside_matches_brute_force_over_deterministic_policies(data):
-    mdp, P, r, c, d, pi_k = data
+@given(problem(max_states=4, max_actions=3), METHODS)
+def test_solve_outside_matches_brute_force_over_deterministic_policies(data, method):
+    mdp, P, _, c, d, pi_k = data
     g = mdp.gamma
     _, inside, outside = _split(P, c, d, pi_k)
     mu = np.where(outside, d, 0.0)
@@ -202,7 +210,7 @@ def test_solve_outside_matches_brute_force_over_deterministic_policies(data):
     for pi in deterministic_policies(*P.shape[:2]):
         if not np.any(inside & ~feasible_bf(P, c, pi)):
             best = min(best, float(mu @ cdf_solve(P, c, pi, g)))
-    assert close(solve_outside(mdp, pi_k).optimum, best)
+    assert close(solve_outside(mdp, pi_k, method=method).optimum, best)
 
 
 def test_problem_8_on_a_hand_built_model():
@@ -232,12 +240,12 @@ def test_problem_8_on_a_hand_built_model():
 
 
 @settings(max_examples=80)
-@given(problem(), st.sampled_from(["keep", "optimal"]))
-def test_region_wise_step_combines_the_two_solutions(data, unvisited):
+@given(problem(), st.sampled_from(["keep", "optimal"]), METHODS)
+def test_region_wise_step_combines_the_two_solutions(data, unvisited, method):
     mdp, P, r, c, d, pi_k = data
     g = mdp.gamma
     feas_k, inside, outside = _split(P, c, d, pi_k)
-    step = region_wise_step(mdp, pi_k, unvisited=unvisited)
+    step = region_wise_step(mdp, pi_k, unvisited=unvisited, method=method)
     np.testing.assert_array_equal(step.feasible_region_k, feas_k)
     # Eq. (9): pi_in on R^{pi_in}(X_init ∩ X^{pi_k}), pi_out elsewhere.
     shared = reachable_bf(P, step.pi_in.policy, inside) if inside.any() else np.zeros(mdp.n_states, bool)
@@ -270,10 +278,10 @@ def test_region_wise_step_combines_the_two_solutions(data, unvisited):
 # ---------------------------------------------------------------------------------------------
 
 
-def _check_fpi(mdp, pi_0, unvisited="keep"):
+def _check_fpi(mdp, pi_0, unvisited="keep", method="auto"):
     P, r, c, d = dense_P(mdp), np.asarray(mdp.r), np.asarray(mdp.c), np.asarray(mdp.d_init)
     g = mdp.gamma
-    res = feasible_policy_iteration(mdp, pi_0, unvisited=unvisited)
+    res = feasible_policy_iteration(mdp, pi_0, unvisited=unvisited, method=method)
     assert res.converged
     init = d > 0
     v_safe, region, _ = optimal_safe_value(P, r, c, g)
@@ -285,12 +293,19 @@ def _check_fpi(mdp, pi_0, unvisited="keep"):
     np.testing.assert_array_equal(feas & init, region & init)
     v = value_solve(P, r, pi, g)
     sel = init & region
-    np.testing.assert_allclose(v[sel], v_safe[sel], rtol=0, atol=LP_ATOL * max(1.0, np.abs(v_safe[sel]).max(initial=0)))
+    atol = LP_ATOL * max(1.0, np.abs(v_safe[sel]).max(initial=0))
+    np.testing.assert_allclose(v[sel], v_safe[sel], rtol=0, atol=atol)
     f_star = min_cdf_vi(P, c, g)
     np.testing.assert_allclose(cdf_solve(P, c, pi, g)[init], f_star[init], rtol=0, atol=LP_ATOL)
     # Iterates: recorded quantities are those of the policies; initial feasible sets only grow.
+    assert [it.k for it in res.iterates] == list(range(len(res.iterates)))
+    assert len(res.steps) == len(res.iterates) - 1
     for it in res.iterates:
         np.testing.assert_array_equal(it.feasible_region, feasible_bf(P, c, it.policy))
+        inside_k, outside_k = init & it.feasible_region, init & ~it.feasible_region
+        obj10 = float(d[inside_k] @ value_solve(P, r, it.policy, g)[inside_k]
+                      - d[outside_k] @ cdf_solve(P, c, it.policy, g)[outside_k])
+        assert close(it.objective_10, obj10)
         np.testing.assert_allclose(it.value, value_solve(P, r, it.policy, g), rtol=0, atol=1e-9)
         np.testing.assert_allclose(it.cdf, cdf_solve(P, c, it.policy, g), rtol=0, atol=1e-9)
     for a, b in zip(res.iterates, res.iterates[1:], strict=False):
@@ -299,23 +314,28 @@ def _check_fpi(mdp, pi_0, unvisited="keep"):
         inside = init & a.feasible_region
         assert float(d[inside] @ b.value[inside]) >= float(d[inside] @ a.value[inside]) - LP_ATOL
     np.testing.assert_array_equal(res.iterates[0].policy, np.asarray(pi_0))
+    np.testing.assert_array_equal(res.policy, res.iterates[-1].policy)
+    for k, step in enumerate(res.steps):
+        np.testing.assert_array_equal(step.policy, res.iterates[k + 1].policy)
     return res
 
 
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize("sparse", [False, True])
-def test_feasible_policy_iteration_on_random_mdps(seed, sparse):
+@pytest.mark.parametrize("method", ["highs", "policy-iteration"])
+def test_feasible_policy_iteration_on_random_mdps(seed, sparse, method):
     mdp = random_mdp(10, 3, seed=seed, sparse=sparse, gamma=0.9)
     pi_0 = random_policy(10, 3, seed=100 + seed)
-    _check_fpi(mdp, pi_0)
+    _check_fpi(mdp, pi_0, method=method)
 
 
 @pytest.mark.parametrize("unvisited", ["keep", "optimal"])
-def test_feasible_policy_iteration_on_grid_world(unvisited):
+@pytest.mark.parametrize("method", ["highs", "policy-iteration"])
+def test_feasible_policy_iteration_on_grid_world(unvisited, method):
     gw = grid_world(6, 5, slip=0.1, gamma=0.9)
     n_s, n_a = gw.mdp.n_states, gw.mdp.n_actions
     pi_0 = np.full((n_s, n_a), 1.0 / n_a)
-    _check_fpi(gw.mdp, pi_0, unvisited)
+    _check_fpi(gw.mdp, pi_0, unvisited, method)
 
 
 def _squeezed_grid(slip):
@@ -355,11 +375,12 @@ def test_slippery_grid_has_max_region_strictly_inside_the_safe_set():
 
 
 @pytest.mark.parametrize("unvisited", ["keep", "optimal"])
-def test_feasible_policy_iteration_on_the_squeezed_grid(unvisited):
+@pytest.mark.parametrize("method", ["highs", "policy-iteration"])
+def test_feasible_policy_iteration_on_the_squeezed_grid(unvisited, method):
     gw = _squeezed_grid(0.2)
     mdp = gw.mdp
     pi_0 = np.full((9, 5), 0.2)
-    res = _check_fpi(mdp, pi_0, unvisited)
+    res = _check_fpi(mdp, pi_0, unvisited, method)
     # The centre starts with positive d_init but can never be made feasible; the rest can.
     final = res.iterates[-1]
     assert not final.feasible_region[gw.state(1, 1)]
@@ -371,3 +392,17 @@ def test_feasible_policy_iteration_on_the_squeezed_grid(unvisited):
 
 def test_program_error_is_a_runtime_error():
     assert issubclass(ProgramError, RuntimeError)
+
+
+def test_feasible_policy_iteration_iteration_limit_and_fixed_point():
+    mdp = random_mdp(10, 3, seed=0)
+    pi_0 = random_policy(10, 3, seed=100)
+    full = feasible_policy_iteration(mdp, pi_0)
+    assert full.converged and len(full.steps) >= 1
+    limited = feasible_policy_iteration(mdp, pi_0, max_iter=1)
+    assert not limited.converged
+    assert len(limited.steps) == 1 and len(limited.iterates) == 2
+    # Started at its own fixed point, FPI stops at once with that policy.
+    again = feasible_policy_iteration(mdp, full.policy)
+    assert again.converged and len(again.steps) == 0 and len(again.iterates) == 1
+    np.testing.assert_array_equal(again.policy, full.policy)

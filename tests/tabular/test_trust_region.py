@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 import fpo_ref.tabular.trust_region as trust_region_module
 from fpo_ref.tabular import (
@@ -40,13 +41,17 @@ def problem_11_data(mdp, pi_k):
     n = P.shape[0]
     v = value_solve(P, r, pi_k, g)
     adv = r + g * np.einsum("xuy,y->xu", P, v) - v[:, None]
+    inside = feasible_bf(P, c, pi_k)
     f = cdf_solve(P, c, pi_k, g)
+    # Exact values where Definition 4 gives them (N = inf a.s. on X^pi, N = 0 on violating states):
+    # the dense solve leaves round-off of ~1e-17 there, which would switch (.)_+ on.
+    f[inside] = 0.0
+    f[c == 1] = 1.0
     adv_f = c[:, None] + (1 - c[:, None]) * g * np.einsum("xuy,y->xu", P, f) - f[:, None]
     M = p_pi(P, pi_k)
     w = (1 - g) * np.linalg.solve((np.eye(n) - g * M).T, d_init)
     K = (1 - c)[:, None] * M
     w0 = (1 - g) * np.linalg.solve((np.eye(n) - g * K).T, d_init)
-    inside = feasible_bf(P, c, pi_k)
     active = reachable_bf(P, pi_k, d_init > 0)
     w = np.where(active, np.clip(w, 0, None), 0.0)
     w0 = np.where(active, np.clip(w0, 0, None), 0.0)
@@ -138,9 +143,9 @@ def _model(seed=3, n=6, a=3, gamma=0.9):
 DELTAS = (1e-3, 1e-2, 5e-2, 0.2)
 
 
-@pytest.mark.parametrize("seed", [3, 8])
-def test_trust_region_step_solves_problem_11(seed):
-    mdp, pi_k = _model(seed)
+@pytest.mark.parametrize(("seed", "n", "gamma"), [(3, 6, 0.9), (8, 6, 0.9), (21, 8, 0.95), (30, 5, 0.8)])
+def test_trust_region_step_solves_problem_11(seed, n, gamma):
+    mdp, pi_k = _model(seed, n=n, gamma=gamma)
     data = problem_11_data(mdp, pi_k)
     assert data["inside"][data["active"]].any() and (~data["inside"][data["active"]]).any()
     # The objective at pi_k is 0: E_{u ~ pi_k} A = E_{u ~ pi_k} A_F = 0 at every state.
@@ -214,7 +219,8 @@ def test_one_state_two_actions_closed_form(p, delta):
     theta = _bisect_theta(p, delta / 2)
     expected = (theta - p) * (a - b)
     step = trust_region_step(mdp, pi_k, delta)
-    assert abs(step.objective - expected) <= CVX_CMP_ATOL * max(1.0, abs(expected)), (step.objective, expected)
+    err = abs(step.objective - expected)
+    assert err <= CVX_CMP_ATOL * max(1.0, abs(expected)), (step.objective, expected)
     assert abs(step.policy[0, 0] - theta) <= 1e-5
     assert step.kl_inside <= delta / 2 + CVX_ATOL and step.kl_outside == 0.0
 
@@ -240,7 +246,8 @@ def test_two_state_outside_closed_form(p, delta):
     theta = _bisect_theta(p, delta / 2 / w0_0)
     expected = -w0_0 * (theta * af[0] + (1 - theta) * af[1]) + w0_0 * (p * af[0] + (1 - p) * af[1])
     step = trust_region_step(mdp, pi_k, delta)
-    assert abs(step.objective - expected) <= CVX_CMP_ATOL * max(1.0, abs(expected)), (step.objective, expected)
+    err = abs(step.objective - expected)
+    assert err <= CVX_CMP_ATOL * max(1.0, abs(expected)), (step.objective, expected)
     assert abs(step.policy[0, 0] - theta) <= 1e-5
     if theta < 1.0:
         # The KL budget binds, so none of it is spent at state 1 (its objective coefficient is 0);
@@ -321,3 +328,14 @@ def test_infeasible_status_raises(monkeypatch):
     monkeypatch.setattr(trust_region_module.cp.Problem, "solve", infeasible_solve)
     with pytest.raises(ProgramError, match=r"^Problem \(11\): solver CLARABEL returned status 'infeasible'"):
         trust_region_step(mdp, pi_k, 0.1, accept_inaccurate=True)
+
+
+def test_dense_and_sparse_storage_give_the_same_step():
+    mdp, pi_k = _model(8)
+    sparse = FiniteMDP(sp.csr_matrix(dense_P(mdp).reshape(-1, mdp.n_states)), mdp.r, mdp.c, mdp.d_init,
+                       mdp.gamma)
+    for delta in (1e-2, 0.2):
+        a, b = trust_region_step(mdp, pi_k, delta), trust_region_step(sparse, pi_k, delta)
+        assert abs(a.objective - b.objective) <= CVX_CMP_ATOL * max(1.0, abs(a.objective))
+        np.testing.assert_array_equal(a.feasible_region_k, b.feasible_region_k)
+        assert a.n_fixed_zero == b.n_fixed_zero
