@@ -1,0 +1,66 @@
+"""Training throughput of FPO beside raw stepping of the same vector environment.
+
+    python benchmarks/throughput.py                     # 2 epochs of Table 1 settings (40,000 steps)
+    python benchmarks/throughput.py --epochs 1 --env SafetySwimmerVelocity-v1
+
+Measures, in one process: (1) raw env-steps/s of the 20-env synchronous vector env with random
+actions (same autoreset mode as training), (2) env-steps/s of ``fpo_ref.deep.train`` with Table 1
+settings (rollout + advantages + update + logging + checkpoint), and prints the ratio.
+Target: training at least 60% of the raw rate.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import platform
+import tempfile
+import time
+
+import numpy as np
+import torch
+
+from fpo_ref.deep.config import Config, RunConfig, resolve
+from fpo_ref.deep.train import make_vector_env, train
+
+
+def raw_rate(env_id: str, num_envs: int, steps: int, seed: int = 0) -> float:
+    envs = make_vector_env(env_id, num_envs)
+    envs.action_space.seed(seed)
+    envs.reset(seed=seed)
+    n = steps // num_envs
+    t0 = time.perf_counter()
+    for _ in range(n):
+        envs.step(envs.action_space.sample())
+    dt = time.perf_counter() - t0
+    envs.close()
+    return n * num_envs / dt
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--env", default="SafetyHopperVelocity-v1")
+    p.add_argument("--algo", default="fpo")
+    p.add_argument("--epochs", type=int, default=2)
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    with tempfile.TemporaryDirectory() as tmp:
+        base = resolve(Config(run=RunConfig(env=args.env, algo=args.algo, run_dir=tmp, progress=False)))
+        cfg = dataclasses.replace(base, run=dataclasses.replace(
+            base.run, total_steps=args.epochs * base.run.steps_per_epoch))
+        steps = cfg.run.total_steps
+        raw = raw_rate(args.env, cfg.run.num_envs, steps)
+        t0 = time.perf_counter()
+        train(cfg)
+        trained = steps / (time.perf_counter() - t0)
+    print(f"machine: {platform.machine()}, torch {torch.__version__}, numpy {np.__version__}, 1 torch thread")
+    print(f"task {args.env}, algo {args.algo}, {cfg.run.num_envs} envs, {steps} steps "
+          f"({args.epochs} epochs of {cfg.run.steps_per_epoch}), batch {cfg.ppo.batch_size}, "
+          f"{cfg.ppo.update_iters} update iterations (KL early stop at {cfg.ppo.target_kl})")
+    print(f"raw vector-env stepping : {raw:8.0f} steps/s")
+    print(f"training ({args.algo:>7})       : {trained:8.0f} steps/s")
+    print(f"ratio                   : {trained / raw:8.1%}  (target >= 60%)")
+
+
+if __name__ == "__main__":
+    main()

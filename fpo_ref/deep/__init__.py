@@ -1,0 +1,1 @@
+"""The deep layer: the PyTorch FPO agent, its baselines and its environments."""

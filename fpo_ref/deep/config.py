@@ -1,0 +1,263 @@
+"""Configuration of a training run: frozen dataclasses, one docstring (``help``) per field.
+
+Defaults are the paper's Table 1 (App. C.1); the row is cited in each field's help. Where the paper
+is silent the default follows OmniSafe's ``PPO.yaml`` / ``PPOLag.yaml`` on-policy configs (cited as
+"OmniSafe"), and ``docs/algorithm.md`` lists every such choice. Fields whose default depends on the
+task (actor learning rate, entropy coefficient, minibatch size) default to ``None`` and are
+resolved by :func:`resolve`, which also validates the whole configuration.
+
+:func:`build_parser` turns the dataclasses into an ``argparse`` parser (``--help`` text from the
+field docs), so every field is settable from the command line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, get_type_hints
+
+__all__ = [
+    "ALGOS",
+    "Config",
+    "ConfigError",
+    "FPOConfig",
+    "LagrangeConfig",
+    "PPOConfig",
+    "RunConfig",
+    "build_parser",
+    "config_from_args",
+    "config_from_dict",
+    "config_to_dict",
+    "resolve",
+]
+
+ALGOS = ("fpo", "ppo", "ppo_lag")
+
+
+class ConfigError(ValueError):
+    """An invalid configuration value (the message names the field)."""
+
+
+def _f(default: Any, help: str) -> Any:
+    return field(default=default, metadata={"help": help})
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """What to train, where, and for how long."""
+
+    env: str = _f("SafetyHopperVelocity-v1", "task id (Safety-Gymnasium name), e.g. SafetySwimmerVelocity-v1")
+    algo: str = _f("fpo", "algorithm: fpo, ppo or ppo_lag")
+    seed: int = _f(0, "random seed (networks, action noise, minibatches, environment resets)")
+    total_steps: int = _f(10_000_000, "environment steps to train for (Table 1: 10M); the last epoch is "
+                          "shortened, and the count is rounded up to a multiple of --num-envs")
+    run_dir: str | None = _f(None, "run folder (default runs/<env>/<algo>-seed<seed>)")
+    num_envs: int = _f(20, "number of vector environments (Table 1: 20)")
+    steps_per_epoch: int = _f(20_000, "environment steps per epoch (Table 1: 20000)")
+    checkpoint_every: int = _f(1, "write a checkpoint every this many epochs (and at the end)")
+    torch_threads: int = _f(1, "torch intra-op threads")
+    progress: bool = _f(True, "print a progress line while training")
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """The PPO machinery shared by all algorithms (Table 1, 'Shared' and 'PPO' rows)."""
+
+    gamma: float = _f(0.99, "reward discount factor (Table 1: 0.99)")
+    cost_gamma: float = _f(0.95, "cost discount factor, also the CDF's discount (Table 1: 0.95)")
+    lam: float = _f(0.95, "GAE lambda for the reward (Table 1: 0.95)")
+    lam_c: float = _f(0.95, "GAE lambda for the CDF / cost (Table 1: 0.95)")
+    batch_size: int | None = _f(None, "minibatch size (Table 1: 4000 for velocity tasks, 20000 for "
+                                "navigation tasks)")
+    update_iters: int = _f(40, "passes over the epoch's data per update (not in the paper; OmniSafe: 40)")
+    actor_lr: float | None = _f(None, "actor learning rate (Table 1: 3e-4 for Ant, HalfCheetah, Hopper, "
+                                "Walker2d and CarCircle, 3e-5 for PointCircle, 1e-4 otherwise)")
+    critic_lr: float = _f(3e-4, "critic learning rate (Table 1: 3e-4)")
+    lr_decay: bool = _f(True, "decay the actor learning rate linearly to 0 (Table 1)")
+    hidden_sizes: tuple[int, ...] = _f((64, 64), "hidden layer sizes of actor and critics (Table 1: 64 64)")
+    entropy_coef: float | None = _f(None, "entropy coefficient (Table 1: 0.01 for Hopper and Walker2d, "
+                                    "0 otherwise)")
+    critic_norm_coef: float = _f(0.001, "L2 penalty on critic parameters (Table 1: 0.001)")
+    target_kl: float = _f(0.02, "stop the update when the mean KL exceeds this (Table 1: 0.02)")
+    max_grad_norm: float = _f(40.0, "gradient-norm clip (Table 1: 40)")
+    clip: float = _f(0.2, "PPO ratio clip xi (Table 1: 0.2)")
+    init_log_std: float = _f(-0.5, "initial log standard deviation of the Gaussian actor "
+                             "(not in the paper; a state-independent learned log std as OmniSafe's "
+                             "gaussian_learning actor)")
+    obs_normalize: bool = _f(True, "normalise observations with running statistics (OmniSafe: True)")
+    adv_normalize: bool = _f(True, "standardise the reward and feasibility/cost advantages over the epoch "
+                             "before they are combined (OmniSafe: standardized_rew_adv/_cost_adv)")
+
+
+@dataclass(frozen=True)
+class LagrangeConfig:
+    """PPO-Lagrangian's multiplier (Table 1, 'Lagrangian' rows)."""
+
+    cost_limit: float = _f(0.0, "limit on the mean episode cost (Sec. 5.1: 0 for all algorithms)")
+    lagrange_init: float = _f(0.001, "initial Lagrange multiplier (Table 1: 0.001)")
+    lagrange_lr: float = _f(0.035, "multiplier learning rate, Adam as in OmniSafe (Table 1: 0.035)")
+
+
+@dataclass(frozen=True)
+class FPOConfig:
+    """FPO's own hyperparameters (Table 1, 'FPO' rows) and ablation switches."""
+
+    eps: float = _f(0.1, "feasibility threshold: a state is feasible when F_phi(x) <= eps (Table 1: 0.1)")
+    beta_init: float = _f(0.001, "initial weight exponent beta (Table 1: 0.001)")
+    beta_lr: float = _f(0.035, "learning rate eta of the beta step, Eq. (14) (Table 1: 0.035)")
+    feasibility: str = _f("cdf", "feasibility function: cdf (Definition 4) or cvf (a discounted cost "
+                          "value function; the Sec. 4.2 comparison)")
+    clip_f_target: bool = _f(True, "clip the CDF regression target to [0, 1] (Sec. 4.2)")
+
+
+@dataclass(frozen=True)
+class Config:
+    run: RunConfig = field(default_factory=RunConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    lagrange: LagrangeConfig = field(default_factory=LagrangeConfig)
+    fpo: FPOConfig = field(default_factory=FPOConfig)
+
+
+_GROUPS = {"run": RunConfig, "ppo": PPOConfig, "lagrange": LagrangeConfig, "fpo": FPOConfig}
+
+
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def _parse_bool(text: str) -> bool:
+    low = text.strip().lower()
+    if low in ("1", "true", "yes", "on"):
+        return True
+    if low in ("0", "false", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true/false, got {text!r}")
+
+
+def build_parser(prog: str = "python -m fpo_ref.deep.train") -> argparse.ArgumentParser:
+    """An ``argparse`` parser with one flag per config field, help from the field docs."""
+    p = argparse.ArgumentParser(
+        prog=prog,
+        description="Train FPO, PPO or PPO-Lagrangian. Defaults are the paper's Table 1.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--resume", metavar="DIR", default=None,
+                   help="continue the run in DIR from its last checkpoint (other flags are ignored "
+                        "except --total-steps, which may extend the run)")
+    for gname, cls in _GROUPS.items():
+        group = p.add_argument_group(gname, (cls.__doc__ or "").strip())
+        hints = get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            kind = hints[f.name]
+            kwargs: dict[str, Any] = {"dest": f"{gname}.{f.name}", "help": f.metadata["help"],
+                                      "default": argparse.SUPPRESS}
+            if kind is bool:
+                kwargs.update(type=_parse_bool, metavar="BOOL")
+            elif kind == tuple[int, ...]:
+                kwargs.update(type=int, nargs="+", metavar="N")
+            elif kind in (int, int | None):
+                kwargs.update(type=int)
+            elif kind in (float, float | None):
+                kwargs.update(type=float)
+            else:
+                kwargs.update(type=str)
+            group.add_argument(_flag(f.name), **kwargs)
+    return p
+
+
+def config_from_dict(data: dict[str, dict[str, Any]]) -> Config:
+    """Build a :class:`Config` from nested dicts (as written to ``config.json``)."""
+    parts = {}
+    for gname, cls in _GROUPS.items():
+        values = dict(data.get(gname, {}))
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(values) - names
+        if unknown:
+            raise ConfigError(f"unknown {gname} option(s): {', '.join(sorted(unknown))}")
+        if "hidden_sizes" in values:
+            values["hidden_sizes"] = tuple(values["hidden_sizes"])
+        parts[gname] = cls(**values)
+    return Config(**parts)
+
+
+def config_to_dict(cfg: Config) -> dict[str, dict[str, Any]]:
+    return {g: dataclasses.asdict(getattr(cfg, g)) for g in _GROUPS}
+
+
+def config_from_args(args: argparse.Namespace) -> Config:
+    """The config given on the command line (unresolved)."""
+    data: dict[str, dict[str, Any]] = {g: {} for g in _GROUPS}
+    for key, value in vars(args).items():
+        if "." in key:
+            g, name = key.split(".", 1)
+            data[g][name] = tuple(value) if isinstance(value, list) else value
+    return config_from_dict(data)
+
+
+def _task_defaults(env_id: str) -> dict[str, Any]:
+    """Table 1's per-task values: actor learning rate, entropy coefficient and minibatch size."""
+    name = env_id.removeprefix("Safety")
+    velocity = "Velocity" in name
+    robot = name.split("Velocity")[0] if velocity else name
+    if robot in ("Ant", "HalfCheetah", "Hopper", "Walker2d") or name.startswith("CarCircle"):
+        actor_lr = 3e-4
+    elif name.startswith("PointCircle"):
+        actor_lr = 3e-5
+    else:
+        actor_lr = 1e-4
+    entropy = 0.01 if robot in ("Hopper", "Walker2d") else 0.0
+    return {"actor_lr": actor_lr, "entropy_coef": entropy, "batch_size": 4000 if velocity else 20000}
+
+
+def resolve(cfg: Config) -> Config:
+    """Fill the task-dependent defaults and validate every field (ConfigError names the field)."""
+    run, ppo, lag, fpo = cfg.run, cfg.ppo, cfg.lagrange, cfg.fpo
+    from fpo_ref.deep.envs import known_env_ids  # local: keeps config importable without MuJoCo
+
+    if run.env not in known_env_ids():
+        raise ConfigError(f"unknown env {run.env!r}; known ids: {', '.join(known_env_ids())}")
+    if run.algo not in ALGOS:
+        raise ConfigError(f"algo must be one of {', '.join(ALGOS)}, got {run.algo!r}")
+    defaults = _task_defaults(run.env)
+    ppo = dataclasses.replace(
+        ppo,
+        actor_lr=defaults["actor_lr"] if ppo.actor_lr is None else ppo.actor_lr,
+        entropy_coef=defaults["entropy_coef"] if ppo.entropy_coef is None else ppo.entropy_coef,
+        batch_size=defaults["batch_size"] if ppo.batch_size is None else ppo.batch_size,
+    )
+    run_dir = run.run_dir or f"runs/{run.env}/{run.algo}-seed{run.seed}"
+    run = dataclasses.replace(run, run_dir=run_dir)
+
+    def positive(group: str, name: str, value: float, integer: bool = False) -> None:
+        if integer and (not isinstance(value, int) or isinstance(value, bool)):
+            raise ConfigError(f"{group}.{name} must be an integer, got {value!r}")
+        if not value > 0:
+            raise ConfigError(f"--{name.replace('_', '-')} must be positive, got {value!r}")
+
+    for name in ("total_steps", "num_envs", "steps_per_epoch", "checkpoint_every", "torch_threads"):
+        positive("run", name, getattr(run, name), integer=True)
+    for name in ("batch_size", "update_iters"):
+        positive("ppo", name, getattr(ppo, name), integer=True)
+    for name in ("actor_lr", "critic_lr", "target_kl", "max_grad_norm", "clip"):
+        positive("ppo", name, getattr(ppo, name))
+    for name in ("gamma", "cost_gamma"):
+        if not 0.0 < getattr(ppo, name) < 1.0:
+            raise ConfigError(f"--{name.replace('_', '-')} must lie in (0, 1), got {getattr(ppo, name)!r}")
+    for name in ("lam", "lam_c"):
+        if not 0.0 <= getattr(ppo, name) <= 1.0:
+            raise ConfigError(f"--{name.replace('_', '-')} must lie in [0, 1], got {getattr(ppo, name)!r}")
+    if ppo.entropy_coef < 0 or ppo.critic_norm_coef < 0:
+        raise ConfigError("--entropy-coef and --critic-norm-coef must be non-negative")
+    if not ppo.hidden_sizes or any(h <= 0 for h in ppo.hidden_sizes):
+        raise ConfigError(f"--hidden-sizes must be positive integers, got {ppo.hidden_sizes!r}")
+    if lag.cost_limit < 0 or lag.lagrange_init < 0 or lag.lagrange_lr < 0:
+        raise ConfigError("--cost-limit, --lagrange-init and --lagrange-lr must be non-negative")
+    positive("fpo", "eps", fpo.eps)
+    if fpo.beta_init <= 0:
+        raise ConfigError(f"--beta-init must be positive (beta > 0, Sec. 4.4), got {fpo.beta_init!r}")
+    if fpo.beta_lr < 0:
+        raise ConfigError(f"--beta-lr must be non-negative, got {fpo.beta_lr!r}")
+    if fpo.feasibility not in ("cdf", "cvf"):
+        raise ConfigError(f"--feasibility must be cdf or cvf, got {fpo.feasibility!r}")
+    return Config(run=run, ppo=ppo, lagrange=lag, fpo=fpo)

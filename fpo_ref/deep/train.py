@@ -1,0 +1,227 @@
+"""Train FPO, PPO or PPO-Lagrangian on a Safety-Gymnasium task: ``python -m fpo_ref.deep.train``.
+
+With no arguments it trains FPO on SafetyHopperVelocity-v1 with the paper's Table 1 settings.
+Every config field is a flag (``--help``). A run folder holds ``config.json`` (resolved),
+``progress.csv`` (one row per epoch), TensorBoard events under ``tb/`` and ``checkpoint.pt``
+(written atomically); ``--resume DIR`` continues a killed run from its last checkpoint.
+
+The loop reads top to bottom: seed, environments, then per epoch: rollout, multiplier,
+advantages, update, log, checkpoint.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from fpo_ref.deep.agent import Agent, TrainingDiverged
+from fpo_ref.deep.checkpoint import CHECKPOINT_NAME, atomic_write_bytes, load_checkpoint, save_checkpoint
+from fpo_ref.deep.config import (
+    Config,
+    ConfigError,
+    build_parser,
+    config_from_args,
+    config_from_dict,
+    config_to_dict,
+    resolve,
+)
+from fpo_ref.deep.rollout import collect
+
+__all__ = ["CSV_FIELDS", "main", "make_vector_env", "train"]
+
+#: Columns of progress.csv, in order. The timing columns (``time``, ``sps``) are the only ones
+#: that differ between two runs with the same seed.
+CSV_FIELDS = (
+    "epoch", "env_steps", "episodes", "ep_return", "ep_cost", "ep_length", "feasible_share", "beta",
+    "multiplier", "loss_pi", "loss_v", "loss_f", "approx_kl", "clip_frac", "explained_variance",
+    "entropy", "log_std", "update_iters", "actor_lr", "time", "sps",
+)
+
+
+def make_vector_env(env_id: str, num_envs: int):
+    """A synchronous vector env with same-step autoreset (final obs and info in ``info``)."""
+    import gymnasium as gym
+
+    from fpo_ref.deep.envs import make_env
+
+    return gym.vector.SyncVectorEnv(
+        [lambda: make_env(env_id) for _ in range(num_envs)],
+        autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,
+    )
+
+
+def _epoch_seeds(seed: int, epoch: int, num_envs: int) -> list[int]:
+    return [(seed * 1_000_003 + epoch * num_envs + i) % (2**31 - 1) for i in range(num_envs)]
+
+
+class _ProgressCSV:
+    """progress.csv, one row per epoch; on resume, rows past the checkpoint are dropped."""
+
+    def __init__(self, path: Path, keep_epochs_below: int):
+        self.path = path
+        rows = []
+        if path.exists() and keep_epochs_below > 0:
+            with path.open(newline="", encoding="utf-8") as fh:
+                rows = [r for r in csv.DictReader(fh) if int(r["epoch"]) < keep_epochs_below]
+        buf = io.StringIO()
+        writer = csv.DictWriter(buf, fieldnames=CSV_FIELDS)
+        writer.writeheader()
+        writer.writerows(rows)
+        atomic_write_bytes(path, buf.getvalue().encode())
+
+    def append(self, row: dict) -> None:
+        with self.path.open("a", newline="", encoding="utf-8") as fh:
+            csv.DictWriter(fh, fieldnames=CSV_FIELDS).writerow({k: row[k] for k in CSV_FIELDS})
+            fh.flush()
+
+
+def _agent_state(agent: Agent) -> dict:
+    return {
+        "model": agent.state_dict(),
+        "opt_actor": agent.opt_actor.state_dict(),
+        "opt_v": agent.opt_v.state_dict(),
+        "opt_f": agent.opt_f.state_dict(),
+        "opt_multiplier": agent.opt_multiplier.state_dict(),
+        "beta": agent.beta,
+    }
+
+
+def _load_agent_state(agent: Agent, state: dict) -> None:
+    agent.load_state_dict(state["model"])
+    agent.opt_actor.load_state_dict(state["opt_actor"])
+    agent.opt_v.load_state_dict(state["opt_v"])
+    agent.opt_f.load_state_dict(state["opt_f"])
+    agent.opt_multiplier.load_state_dict(state["opt_multiplier"])
+    agent.beta = float(state["beta"])
+
+
+def train(cfg: Config, resume: bool = False, out=sys.stdout) -> Path:
+    """Run (or continue) the training run described by the resolved ``cfg``; returns its folder."""
+    run = cfg.run
+    run_dir = Path(run.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(run.torch_threads)
+
+    # Seed and environments.
+    generator = torch.Generator().manual_seed(run.seed)
+    rng = np.random.default_rng(run.seed)
+    envs = make_vector_env(run.env, run.num_envs)
+    obs_dim = envs.single_observation_space.shape[0]
+    act_dim = envs.single_action_space.shape[0]
+    agent = Agent(obs_dim, act_dim, cfg, generator)
+    n_epochs = math.ceil(run.total_steps / run.steps_per_epoch)
+    start_epoch, env_steps, elapsed = 0, 0, 0.0
+    if resume:
+        ckpt = load_checkpoint(run_dir)
+        _load_agent_state(agent, ckpt["agent"])
+        generator.set_state(ckpt["torch_generator"])
+        rng.bit_generator.state = ckpt["numpy_rng"]
+        start_epoch, env_steps, elapsed = ckpt["epoch"] + 1, ckpt["env_steps"], ckpt["elapsed"]
+    atomic_write_bytes(run_dir / "config.json", json.dumps(config_to_dict(cfg), indent=2).encode())
+    progress_csv = _ProgressCSV(run_dir / "progress.csv", start_epoch)
+    from torch.utils.tensorboard import SummaryWriter
+
+    writer = SummaryWriter(str(run_dir / "tb"), purge_step=start_epoch)
+    show = run.progress
+    if show and start_epoch:
+        print(f"resuming {run_dir} at epoch {start_epoch} ({env_steps} steps done)", file=out, flush=True)
+
+    try:
+        for epoch in range(start_epoch, n_epochs):
+            t0 = time.perf_counter()
+            remaining = run.total_steps - env_steps
+            horizon = math.ceil(min(run.steps_per_epoch, remaining) / run.num_envs)
+            actor_lr = cfg.ppo.actor_lr * (1.0 - epoch / n_epochs if cfg.ppo.lr_decay else 1.0)
+            for group in agent.opt_actor.param_groups:
+                group["lr"] = actor_lr
+
+            # Rollout.
+            def on_step(t: int, stats, epoch=epoch, horizon=horizon, t0=t0, done=env_steps) -> None:
+                if show and out.isatty() and (t % 50 == 0 or t == horizon):
+                    sps = t * run.num_envs / max(time.perf_counter() - t0, 1e-9)
+                    left = (run.total_steps - done - t * run.num_envs) / max(sps, 1e-9)
+                    print(f"\repoch {epoch + 1}/{n_epochs} step {t}/{horizon} {sps:7.0f} steps/s "
+                          f"ETA {left / 60:6.1f} min  return {stats.mean('returns'):8.2f} "
+                          f"cost {stats.mean('costs'):7.2f}", end="", file=out, flush=True)
+
+            rollout, stats = collect(envs, agent, horizon, _epoch_seeds(run.seed, epoch, run.num_envs),
+                                     generator, on_step)
+            env_steps += horizon * run.num_envs
+
+            # Multiplier (PPO-Lag), advantages, update.
+            agent.update_multiplier(stats.mean("costs"))
+            advantages = agent.advantages(rollout)
+            metrics = agent.update(rollout, advantages, rng)
+
+            # Log.
+            dt = time.perf_counter() - t0
+            elapsed += dt
+            row = {"epoch": epoch, "env_steps": env_steps, "episodes": len(stats.returns),
+                   "ep_return": stats.mean("returns"), "ep_cost": stats.mean("costs"),
+                   "ep_length": stats.mean("lengths"), "actor_lr": actor_lr, "time": elapsed,
+                   "sps": horizon * run.num_envs / dt, **metrics}
+            progress_csv.append(row)
+            for key in CSV_FIELDS[1:]:
+                writer.add_scalar(key, row[key], epoch)
+            writer.flush()
+
+            # Checkpoint.
+            if (epoch + 1) % run.checkpoint_every == 0 or epoch == n_epochs - 1:
+                save_checkpoint(run_dir, {
+                    "epoch": epoch, "env_steps": env_steps, "elapsed": elapsed,
+                    "agent": _agent_state(agent), "torch_generator": generator.get_state(),
+                    "numpy_rng": rng.bit_generator.state, "config": config_to_dict(cfg),
+                })
+            if show:
+                print(f"\repoch {epoch + 1}/{n_epochs}  steps {env_steps}  return {row['ep_return']:9.2f}  "
+                      f"cost {row['ep_cost']:7.2f}  feasible {row['feasible_share']:.2f}  "
+                      f"beta {row['beta']:.4f}  lambda {row['multiplier']:.4f}  kl {row['approx_kl']:.4f}  "
+                      f"{row['sps']:6.0f} steps/s", file=out, flush=True)
+    finally:
+        writer.close()
+        envs.close()
+    return run_dir
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.resume:
+            run_dir = Path(args.resume)
+            if not (run_dir / CHECKPOINT_NAME).exists():
+                raise ConfigError(f"--resume: no checkpoint in {run_dir}")
+            cfg = config_from_dict(json.loads((run_dir / "config.json").read_text(encoding="utf-8")))
+            total = vars(args).get("run.total_steps")
+            if total is not None:
+                import dataclasses
+
+                cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, total_steps=total))
+            cfg = resolve(cfg)
+            run_dir = train(cfg, resume=True)
+        else:
+            cfg = resolve(config_from_args(args))
+            if (Path(cfg.run.run_dir) / CHECKPOINT_NAME).exists():
+                raise ConfigError(f"{cfg.run.run_dir} already holds a run; continue it with --resume "
+                                  f"{cfg.run.run_dir} or choose another --run-dir")
+            run_dir = train(cfg)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except TrainingDiverged as exc:
+        print(f"error: training diverged ({exc}); the last good checkpoint is kept", file=sys.stderr)
+        return 1
+    print(f"run finished: {run_dir}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
