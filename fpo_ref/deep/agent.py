@@ -132,7 +132,7 @@ class Agent(nn.Module):
         ppo = self.cfg.ppo
         loss = loss + ppo.critic_norm_coef * sum((p**2).sum() for p in critic.net.parameters())
         if not torch.isfinite(loss):
-            raise TrainingDiverged(f"critic loss is {float(loss)}")
+            raise TrainingDiverged(f"critic loss is {float(loss.detach())}")
         opt.zero_grad()
         loss.backward()
         nn.utils.clip_grad_norm_(critic.parameters(), ppo.max_grad_norm)
@@ -170,7 +170,7 @@ class Agent(nn.Module):
                 entropy = dist.entropy().sum(-1).mean()
                 loss_pi = core.clipped_policy_loss(ratio, adv_bar, ppo.clip) - ppo.entropy_coef * entropy
                 if not torch.isfinite(loss_pi):
-                    raise TrainingDiverged(f"policy loss is {float(loss_pi)}")
+                    raise TrainingDiverged(f"policy loss is {float(loss_pi.detach())}")
                 self.opt_actor.zero_grad()
                 loss_pi.backward()
                 nn.utils.clip_grad_norm_(self.actor.parameters(), ppo.max_grad_norm)
