@@ -52,7 +52,8 @@ def _stats(claim: str, kind: str) -> ClaimStats:
 def check_le(claim: str, lhs, rhs, tol: float, what: str = "") -> None:
     """Record and assert ``lhs <= rhs + tol`` (elementwise for arrays; slack = min(rhs - lhs))."""
     lhs, rhs = np.asarray(lhs, dtype=float), np.asarray(rhs, dtype=float)
-    slack = float(np.min(rhs - lhs)) if lhs.size or rhs.size else float("inf")
+    diff = rhs - lhs
+    slack = float(np.min(diff)) if diff.size else float("inf")
     ok = bool(np.all(lhs <= rhs + tol))
     _stats(claim, "le").add(slack, ok)
     assert ok, f"{claim}{': ' + what if what else ''}: lhs exceeds rhs by {-slack!r} (tol {tol!r})"
@@ -61,7 +62,8 @@ def check_le(claim: str, lhs, rhs, tol: float, what: str = "") -> None:
 def check_close(claim: str, a, b, tol: float, what: str = "") -> None:
     """Record and assert ``|a - b| <= tol`` (elementwise; the recorded error is max |a - b|)."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    err = float(np.max(np.abs(a - b))) if a.size or b.size else 0.0
+    diff = np.abs(a - b)
+    err = float(np.max(diff)) if diff.size else 0.0
     ok = bool(err <= tol)
     _stats(claim, "eq").add(err, ok)
     assert ok, f"{claim}{': ' + what if what else ''}: |a - b| = {err!r} exceeds tol {tol!r}"

@@ -2,13 +2,16 @@
 
 A wrong step is caught here even where the lemma it serves still holds (the lemmas themselves are
 checked in ``test_lemma1.py`` ... ``test_lemma8.py`` and ``test_theorem2.py``). Claim ids are
-``"A.2 Lemma k step: ..."`` and cite the OCR line of the display. Steps that are false as printed
+``"A.2 Lemma k step: ..."`` and cite the display: ``l. N`` is the paper's margin line number as
+preserved in the OCR text; where the OCR lost the margin numbers (the second half of Lemma 4's
+proof, Lemmas 5 and 6, Lemma 8's proof after l. 863) ``ocr N`` is line N of
+``/work/shared/paper/feasible_policy_optimization.txt``. Steps that are false as printed
 are strict-xfail properties with the minimal counterexample Hypothesis found pinned by
 ``@example``; FINDINGS_A.md describes each (ids L5-1, L6-1, L8-1).
 
 Conventions. ``fpo_ref.tabular`` and the reference helpers use row vectors and row-stochastic
 matrices (``P_pi[x, x'] = P(x' | x)``). Lemma 8's proof uses column vectors and column-stochastic
-matrices (``P~^pi_{ij}`` = probability from ``j`` to ``i``, line 857); its steps are checked in
+matrices (``P~^pi_{ij}`` = probability from ``j`` to ``i``, l. 857); its steps are checked in
 that convention, literally, with ``P_col = P_pi.T``: the paper's operator norm ``||.||_1`` is then
 the maximum column sum (``numpy.linalg.norm(M, 1)``).
 
@@ -20,6 +23,7 @@ stated tail bounds, and sampled trajectories for per-trajectory facts.
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -71,36 +75,43 @@ def augmented_powers(P: np.ndarray, c: np.ndarray, pi: np.ndarray, n_steps: int)
     return out
 
 
-def first_violation_paths(p_pi: np.ndarray, c: np.ndarray, x0: int, t: int) -> list[tuple[tuple[int, ...], float]]:
-    """All state paths ``x_0 = x0, ..., x_t`` with ``x_0..x_{t-1}`` safe and ``x_t`` violating, with probabilities."""
+def _path_probability(p_rows: list[list[float]], path: tuple[int, ...]) -> float:
+    return math.prod(p_rows[a][b] for a, b in itertools.pairwise(path))
+
+
+def first_violation_paths(p_pi: np.ndarray, c: np.ndarray, x0: int, t: int) -> list[float]:
+    """Probabilities of all paths ``x_0 = x0, ..., x_t`` with ``x_0..x_{t-1}`` safe and ``x_t`` violating.
+
+    Listed in a fixed order (lexicographic in the path), so two models can be compared path by path.
+    """
     if t == 0:
-        return [((x0,), 1.0)] if c[x0] == 1 else []
+        return [1.0] if c[x0] == 1 else []
     if c[x0] == 1:
         return []
-    n = len(c)
-    safe = [y for y in range(n) if c[y] == 0]
-    viol = [y for y in range(n) if c[y] == 1]
-    out = []
-    for mid in itertools.product(safe, repeat=t - 1):
-        for last in viol:
-            path = (x0, *mid, last)
-            out.append((path, float(np.prod([p_pi[a, b] for a, b in itertools.pairwise(path)]))))
-    return out
+    rows = p_pi.tolist()
+    safe = [y for y in range(len(c)) if c[y] == 0]
+    viol = [y for y in range(len(c)) if c[y] == 1]
+    return [
+        _path_probability(rows, (x0, *mid, last))
+        for mid in itertools.product(safe, repeat=t - 1)
+        for last in viol
+    ]
 
 
 def lemma5_expansion(p_pi: np.ndarray, c: np.ndarray, t: int) -> np.ndarray:
-    """Lemma 5's displayed sum (line 770): paths ``x, x_1, ..., x_{t-1}, x'`` with only ``x_1..x_{t-1}`` in X_cstr.
+    """Lemma 5's displayed sum (ocr 631), enumerated path by path.
 
-    Enumerated path by path: ``sum_{x_1..x_{t-1} safe} P_pi(x, x_1) P_pi(x_1, x_2) ... P_pi(x_{t-1}, x')``.
+    ``sum_{x_1..x_{t-1} in X_cstr} P_pi(x, x_1) P_pi(x_1, x_2) ... P_pi(x_{t-1}, x')``: only the
+    intermediate states are restricted to the constraint-satisfying set, not ``x_0 = x``.
     """
     n = len(c)
+    rows = p_pi.tolist()
     safe = [y for y in range(n) if c[y] == 0]
     out = np.zeros((n, n))
     for x in range(n):
         for mid in itertools.product(safe, repeat=t - 1):
             for last in range(n):
-                path = (x, *mid, last)
-                out[x, last] += np.prod([p_pi[a, b] for a, b in itertools.pairwise(path)])
+                out[x, last] += _path_probability(rows, (x, *mid, last))
     return out
 
 
@@ -111,7 +122,7 @@ def lemma5_expansion(p_pi: np.ndarray, c: np.ndarray, t: int) -> np.ndarray:
 
 @given(mdp_and_pair())
 def test_steps_of_lemmas_1_to_5(case):
-    """The displayed steps of the proofs of Lemmas 1-5 (lines 626-781)."""
+    """The displayed steps of the proofs of Lemmas 1-5 (l. 626 - ocr 641)."""
     mdp, pair = case
     P, c, gamma = dense_model(mdp)
     n = mdp.n_states
@@ -120,11 +131,11 @@ def test_steps_of_lemmas_1_to_5(case):
     H = series_horizon(gamma)
     tail = gamma**H / (1 - gamma)
 
-    # Lemma 1 (line 626): F = E[c_0 + (1 - c_0) gamma (c_1 + ...)] (nested, depth H, i.e. value
+    # Lemma 1 (l. 626): F = E[c_0 + (1 - c_0) gamma (c_1 + ...)] (nested, depth H, i.e. value
     # iteration from 0) = E[sum_t gamma^t prod_{s<t} (1 - c_s) c_t] (expanded series) = closed form.
     F = ref_cdf(P, c, gamma, pi)
     F_t = ref_cdf(P, c, gamma, pi_t)
-    p_pi, p_pi_t = ref_policy_matrix(P, pi), ref_policy_matrix(P, pi_t)
+    p_pi = ref_policy_matrix(P, pi)
     K, K_t = ref_killed_matrix(P, c, pi), ref_killed_matrix(P, c, pi_t)
     nested = np.zeros(n)
     for _ in range(H):
@@ -133,97 +144,137 @@ def test_steps_of_lemmas_1_to_5(case):
     for _ in range(H):
         expanded += term
         term = gamma * (K @ term)
-    check_close("A.2 Lemma 1 step: nested form = F (line 626)", nested, F, tol + tail)
-    check_close("A.2 Lemma 1 step: expanded series = F (line 626)", expanded, F, tol + tail)
+    check_close("A.2 Lemma 1 step: nested form = F (l. 626)", nested, F, tol + tail)
+    check_close("A.2 Lemma 1 step: expanded series = F (l. 626)", expanded, F, tol + tail)
 
     # Line 628: adding gamma^t prod_{s<t}(1-c_s) ((1 - c_t) gamma F(x_{t+1}) - F(x_t)) adds -F(x_0)
     # (telescoping); the bracket is the sampled TD error g(x, u, x'), averaged over (u, x') here.
     R_t = ref_resolvent(K_t, gamma)
     plus = R_t @ (gamma * (K_t @ F))  # E[sum_t gamma^{t+1} prod_{s<=t} (1 - c_s) F(x_{t+1})]
     minus = R_t @ F  # E[sum_t gamma^t prod_{s<t} (1 - c_s) F(x_t)]
-    check_close("A.2 Lemma 1 step: the added terms telescope to -F(x_0) (line 628)", plus - minus, -F, tol)
-    check_close("A.2 Lemma 1 step: E_pi~[sum gamma^t prod c_t] = F^pi~ (line 628)", R_t @ c, F_t, tol)
+    check_close("A.2 Lemma 1 step: the added terms telescope to -F(x_0) (l. 628)", plus - minus, -F, tol)
+    check_close("A.2 Lemma 1 step: E_pi~[sum gamma^t prod c_t] = F^pi~ (l. 628)", R_t @ c, F_t, tol)
     g = c[:, None, None] + (1 - c)[:, None, None] * gamma * F[None, None, :] - F[:, None, None]
     td_avg = np.einsum("xu,xuy,xuy->x", pi_t, P, g)
-    check_close("A.2 Lemma 1 step: F~ - F = E_pi~[sum gamma^t prod (c_t + ... - F(x_t))] (line 628)",
-                F_t - F, R_t @ td_avg, tol)
+    check_close(
+        "A.2 Lemma 1 step: F~ - F = E_pi~[sum gamma^t prod (c_t + ... - F(x_t))] (l. 628)",
+        F_t - F,
+        R_t @ td_avg,
+        tol,
+    )
     A_F = ref_feasibility_advantage(P, c, gamma, F)
-    check_close("A.2 Lemma 1 step: E[TD error | x_t, u_t] = A_F (line 628)", np.einsum("xuy,xuy->xu", P, g), A_F,
-                tol)
+    check_close(
+        "A.2 Lemma 1 step: E[TD error | x_t, u_t] = A_F (l. 628)", np.einsum("xuy,xuy->xu", P, g), A_F, tol
+    )
 
-    # Lemma 2 (lines 661-681), in the absorbing MDP.
+    # Lemma 2 (l. 661-681), in the absorbing MDP.
     P_abs = ref_absorbing_P(P, c)
     F_abs, F_abs_t = ref_cdf(P_abs, c, gamma, pi), ref_cdf(P_abs, c, gamma, pi_t)
     A_abs = ref_feasibility_advantage(P_abs, c, gamma, F_abs)
     a_abs = np.einsum("xu,xu->x", pi_t, A_abs)
     killed_sum = ref_resolvent(ref_killed_matrix(P_abs, c, pi_t), gamma) @ a_abs
-    check_close("A.2 Lemma 2 step: Lemma 1 in M~ (line 661)", F_abs_t - F_abs, killed_sum, tol)
+    check_close("A.2 Lemma 2 step: Lemma 1 in M~ (l. 661)", F_abs_t - F_abs, killed_sum, tol)
     d0_abs, dplus_abs = ref_split_distributions(P_abs, c, gamma, pi_t)
     upto_N = d0_abs @ a_abs / (1 - gamma)  # E[sum_{t <= N} gamma^t A~(x_t, u_t)]: times with b_t = 0
     after_N = dplus_abs @ a_abs / (1 - gamma)  # E[sum_{t > N} gamma^t A~(x_t, u_t)]: times with b_t = 1
     full = ref_resolvent(ref_policy_matrix(P_abs, pi_t), gamma) @ a_abs
-    check_close("A.2 Lemma 2 step: sum_{t<=N} with product = without product (line 669)", killed_sum, upto_N, tol)
-    check_close("A.2 Lemma 2 step: sum_{t>N} gamma^t A~(x_t, u_t) = 0 (line 678)", after_N, 0.0, tol)
-    check_close("A.2 Lemma 2 step: full sum = sum_{t<=N} + sum_{t>N} (line 665)", full, upto_N + after_N, tol)
-    check_close("A.2 Lemma 2 step: conclusion (line 681)", F_abs_t - F_abs, full, tol)
+    check_close(
+        "A.2 Lemma 2 step: sum_{t<=N} with product = without product (l. 669)", killed_sum, upto_N, tol
+    )
+    check_close("A.2 Lemma 2 step: sum_{t>N} gamma^t A~(x_t, u_t) = 0 (l. 678)", after_N, 0.0, tol)
+    check_close("A.2 Lemma 2 step: full sum = sum_{t<=N} + sum_{t>N} (l. 665)", full, upto_N + after_N, tol)
+    check_close("A.2 Lemma 2 step: conclusion (l. 681)", F_abs_t - F_abs, full, tol)
     viol = c == 1
-    check_close("A.2 Lemma 2 step: F~(x) = c = 1 on violating states (line 673)", F_abs[viol], 1.0, tol)
-    check_close("A.2 Lemma 2 step: A~_F = 0 on violating states (line 675)", A_abs[viol], 0.0, tol)
-    check_close("A.2 Lemma 6 step: after a violation only violating x' are reachable in M~ (line 797)",
-                dplus_abs[:, ~viol], 0.0, 0.0)
+    check_close("A.2 Lemma 2 step: F~(x) = c = 1 on violating states (l. 673)", F_abs[viol], 1.0, tol)
+    check_close("A.2 Lemma 2 step: A~_F = 0 on violating states (l. 675)", A_abs[viol], 0.0, tol)
+    check_close(
+        "A.2 Lemma 6 step: after a violation only violating x' are reachable in M~ (ocr 651)",
+        dplus_abs[:, ~viol],
+        0.0,
+        tol,
+    )
     abs_mdp = FiniteMDP(P_abs, np.zeros_like(mdp.r), c, mdp.d_init, gamma)
-    traj = sample_trajectories(abs_mdp, pi_t, N_TRAJECTORIES, TRAJECTORY_HORIZON,
-                               np.random.default_rng(TRAJECTORY_SEED), start=np.full(n, 1.0 / n))
+    traj = sample_trajectories(
+        abs_mdp,
+        pi_t,
+        N_TRAJECTORIES,
+        TRAJECTORY_HORIZON,
+        np.random.default_rng(TRAJECTORY_SEED),
+        start=np.full(n, 1.0 / n),
+    )
     for states, cs in zip(traj.states, traj.c, strict=True):
         prod = np.concatenate([[1.0], np.cumprod(1.0 - cs[:-1])])  # prod_{s<t} (1 - c_s)
         hit = np.flatnonzero(cs == 1)
         N = int(hit[0]) if hit.size else len(cs)
-        check_close("A.2 Lemma 2 step: prod_{s<t} (1 - c_s) = 1 for t <= N, 0 for t > N (lines 667, 670)",
-                    prod, (np.arange(len(cs)) <= N).astype(float), 0.0)
+        check_close(
+            "A.2 Lemma 2 step: prod_{s<t} (1 - c_s) = 1 for t <= N, 0 for t > N (l. 667, 670)",
+            prod,
+            (np.arange(len(cs)) <= N).astype(float),
+            0.0,
+        )
         if hit.size:
-            check_close("A.2 Lemma 2 step: x_t = x_N for t > N in M~ (line 673)", states[N:], states[N], 0.0)
+            check_close("A.2 Lemma 2 step: x_t = x_N for t > N in M~ (l. 673)", states[N:], states[N], 0.0)
 
-    # Lemma 3 (lines 717-741): F = sum_t gamma^t sum_{tau_<=t} p(tau_<=t), p~ = p on prefixes.
+    # Lemma 3 (l. 717-741): F = sum_t gamma^t sum_{tau_<=t} p(tau_<=t), p~ = p on prefixes.
     for x0 in range(n):
         for t in range(ENUMERATION_LENGTH + 1):
             paths = first_violation_paths(p_pi, c, x0, t)
             paths_abs = first_violation_paths(ref_policy_matrix(P_abs, pi), c, x0, t)
-            check_close("A.2 Lemma 3 step: p~(tau_<=t) = p(tau_<=t) path by path (line 740)",
-                        [p for _, p in paths_abs], [p for _, p in paths], 0.0)
+            check_close(
+                "A.2 Lemma 3 step: p~(tau_<=t) = p(tau_<=t) path by path (l. 740)", paths_abs, paths, 0.0
+            )
             p_first = np.linalg.matrix_power(K, t)[x0] @ c
-            check_close("A.2 Lemma 3 step: sum of p(tau_<=t) = P(N = t) (line 726)",
-                        sum(p for _, p in paths), p_first, tol)
+            check_close(
+                "A.2 Lemma 3 step: sum of p(tau_<=t) = P(N = t) (l. 717 display)", sum(paths), p_first, tol
+            )
     for k in range(1, ENUMERATION_LENGTH + 1):
-        check_close("A.2 Lemma 3 step: continuations sum to 1 (line 729)",
-                    np.linalg.matrix_power(p_pi, k).sum(axis=1), 1.0, tol)
+        check_close(
+            "A.2 Lemma 3 step: continuations sum to 1 (l. 717 display)",
+            np.linalg.matrix_power(p_pi, k).sum(axis=1),
+            1.0,
+            tol,
+        )
     first_law, term, first_law_abs, term_abs = np.zeros(n), c.copy(), np.zeros(n), c.copy()
     K_abs = ref_killed_matrix(P_abs, c, pi)
     for _ in range(H):
         first_law += term
         first_law_abs += term_abs
         term, term_abs = gamma * (K @ term), gamma * (K_abs @ term_abs)
-    check_close("A.2 Lemma 3 step: F = sum_t gamma^t P(N = t) (line 731)", first_law, F, tol + tail)
-    check_close("A.2 Lemma 3 step: F~ = sum_t gamma^t P~(N = t) (line 736)", first_law_abs, F_abs, tol + tail)
+    check_close("A.2 Lemma 3 step: F = sum_t gamma^t P(N = t) (l. 717 display)", first_law, F, tol + tail)
+    check_close("A.2 Lemma 3 step: F~ = sum_t gamma^t P~(N = t) (l. 734)", first_law_abs, F_abs, tol + tail)
 
-    # Lemma 4 (lines 750-763).
+    # Lemma 4 (l. 750 - ocr 623).
     A_abs_with_F = ref_feasibility_advantage(P_abs, c, gamma, F)
-    check_close("A.2 Lemma 4 step: replace F~ by F (line 755)", A_abs_with_F, A_abs, tol)
-    check_close("A.2 Lemma 4 step: P~(.|x,u) = P(.|x,u) if c(x) = 0 (line 758)", P_abs[~viol], P[~viol], 0.0)
-    check_close("A.2 Lemma 4 step: F(x) = 1 if c(x) = 1 (line 758)", F[viol], 1.0, tol)
+    check_close("A.2 Lemma 4 step: replace F~ by F (l. 754)", A_abs_with_F, A_abs, tol)
+    check_close("A.2 Lemma 4 step: P~(.|x,u) = P(.|x,u) if c(x) = 0 (ocr 619)", P_abs[~viol], P[~viol], 0.0)
+    check_close("A.2 Lemma 4 step: F(x) = 1 if c(x) = 1 (ocr 619)", F[viol], 1.0, tol)
     bracket = c[:, None] + (1 - c)[:, None] * gamma * F[None, :] - F[:, None]  # [x, x']
-    check_close("A.2 Lemma 4 step: c + (1 - c) gamma F(x') - F(x) = 0 for all x' if c(x) = 1 (line 760)",
-                bracket[viol], 0.0, tol)
-    check_close("A.2 Lemma 4 step: A~_F = A_F = 0 if c(x) = 1 (line 762)",
-                np.concatenate([A_abs[viol], A_F[viol]]), 0.0, tol)
+    check_close(
+        "A.2 Lemma 4 step: c + (1 - c) gamma F(x') - F(x) = 0 for all x' if c(x) = 1 (ocr 621)",
+        bracket[viol],
+        0.0,
+        tol,
+    )
+    check_close(
+        "A.2 Lemma 4 step: A~_F = A_F = 0 if c(x) = 1 (ocr 623)",
+        np.concatenate([A_abs[viol], A_F[viol]]),
+        0.0,
+        tol,
+    )
 
-    # Lemma 5 (lines 768-781): the expansion holds from constraint-satisfying start states.
+    # Lemma 5 (ocr 629-641): the expansion holds from constraint-satisfying start states.
     for t in range(1, ENUMERATION_LENGTH + 1):
         j0 = augmented_powers(P, c, pi, t + 1)[t][0]
         j0_abs = augmented_powers(P_abs, c, pi, t + 1)[t][0]
-        check_close("A.2 Lemma 5 step: path expansion (line 770), from safe x", lemma5_expansion(p_pi, c, t)[~viol],
-                    j0[~viol], tol)
-        check_close("A.2 Lemma 5 step: P~(x_t = x', max c = 0) = P(x_t = x', max c = 0) (line 778)", j0_abs, j0,
-                    tol)
+        check_close(
+            "A.2 Lemma 5 step: path expansion (ocr 631), from safe x",
+            lemma5_expansion(p_pi, c, t)[~viol],
+            j0[~viol],
+            tol,
+        )
+        check_close(
+            "A.2 Lemma 5 step: P~(x_t = x', max c = 0) = P(x_t = x', max c = 0) (ocr 639)", j0_abs, j0, tol
+        )
 
 
 def _lemma5_counterexample() -> tuple[FiniteMDP, np.ndarray]:
@@ -239,12 +290,14 @@ def _lemma5_counterexample() -> tuple[FiniteMDP, np.ndarray]:
     return mdp, np.full((2, 2), 0.5)
 
 
-@pytest.mark.xfail(strict=True, reason="L5-1: Lemma 5's path expansion (line 770) omits x_0 in X_cstr; "
-                   "false from violating start states")
+@pytest.mark.xfail(
+    strict=True,
+    reason="L5-1: Lemma 5's path expansion (ocr 631) omits x_0 in X_cstr; false from violating start states",
+)
 @example(case=_lemma5_counterexample())
 @given(mdp_and_policy())
 def test_lemma5_expansion_from_every_start_state(case):
-    """Lemma 5's displayed expansion (line 770) as printed, for every start state ``x`` including violating ones.
+    """Lemma 5's displayed expansion (ocr 631) as printed, for every start state, violating ones included.
 
     For violating ``x`` and ``t >= 1`` the left side ``P(x_t = x', max_{s<t} c_s = 0 | x)`` is 0
     (``c_0 = 1``), while the printed sum, which restricts only ``x_1..x_{t-1}`` to X_cstr, is the
@@ -256,8 +309,13 @@ def test_lemma5_expansion_from_every_start_state(case):
     p_pi = ref_policy_matrix(P, pi)
     for t in range(1, ENUMERATION_LENGTH + 1):
         j0 = augmented_powers(P, c, pi, t + 1)[t][0]
-        check_close("A.2 Lemma 5 step: path expansion (line 770), every start state", lemma5_expansion(p_pi, c, t),
-                    j0, roundoff_tol(gamma, mdp.n_states), f"t={t}")
+        check_close(
+            "A.2 Lemma 5 step: path expansion (ocr 631), every start state",
+            lemma5_expansion(p_pi, c, t),
+            j0,
+            roundoff_tol(gamma, mdp.n_states),
+            f"t={t}",
+        )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -266,7 +324,7 @@ def test_lemma5_expansion_from_every_start_state(case):
 
 
 def _column_killed(P: np.ndarray, c: np.ndarray, pi: np.ndarray) -> np.ndarray:
-    """``P~_0^pi`` of line 868 in the column convention: ``P~^pi`` with the violating columns set to zero."""
+    """``P~_0^pi`` of ocr 725 in the column convention: ``P~^pi`` with the violating columns set to zero."""
     col = ref_policy_matrix(ref_absorbing_P(P, c), pi).T  # [i, j] = P~(i | j)
     col[:, c == 1] = 0.0
     return col
@@ -274,7 +332,7 @@ def _column_killed(P: np.ndarray, c: np.ndarray, pi: np.ndarray) -> np.ndarray:
 
 @given(mdp_and_pair())
 def test_steps_of_lemmas_6_to_8_and_theorem_2(case):
-    """The displayed steps of the proofs of Lemmas 6, 7, 8 and Theorem 2 (lines 793-931)."""
+    """The displayed steps of the proofs of Lemmas 6, 7, 8 and Theorem 2 (ocr 647 - l. 931)."""
     mdp, pair = case
     P, c, gamma = dense_model(mdp)
     n = mdp.n_states
@@ -291,66 +349,109 @@ def test_steps_of_lemmas_6_to_8_and_theorem_2(case):
     a_abs = np.einsum("xu,xu->x", pi_t, A_abs)
     series_tail = gamma**H * float(np.max(np.abs(a_abs), initial=0.0)) / (1 - gamma)
 
-    # Lemma 6 (lines 793-808).
+    # Lemma 6 (ocr 647-657).
     F_abs_t = ref_cdf(P_abs, c, gamma, pi_t)
     full_chain = ref_resolvent(ref_policy_matrix(P_abs, pi_t), gamma) @ a_abs
-    check_close("A.2 Lemma 6 step: F~^pi~ - F^pi = E_(pi~, P~)[sum gamma^t A~] (line 795)", F_abs_t - F, full_chain,
-                tol)
+    check_close(
+        "A.2 Lemma 6 step: F~^pi~ - F^pi = E_(pi~, P~)[sum gamma^t A~] (ocr 649, line 1)",
+        F_abs_t - F,
+        full_chain,
+        tol,
+    )
     p_abs_t = ref_policy_matrix(P_abs, pi_t)
     marginal_series, joint_series, state_t = np.zeros(n), np.zeros(n), np.eye(n)
     for t, (j0, _) in enumerate(augmented_powers(P_abs, c, pi_t, H)):
         marginal_series += gamma**t * (state_t @ a_abs)
         joint_series += gamma**t * (j0 @ a_abs)
         state_t = state_t @ p_abs_t
-    check_close("A.2 Lemma 6 step: sum_t sum_x' P~(x_t = x') pi~ gamma^t A~ (line 796)", marginal_series, full_chain,
-                tol + series_tail)
-    check_close("A.2 Lemma 6 step: keep max_{s<t} c_s = 0, joint probability (line 800)", joint_series, full_chain,
-                tol + series_tail)
+    check_close(
+        "A.2 Lemma 6 step: sum_t sum_x' P~(x_t = x') pi~ gamma^t A~ (ocr 649, line 2)",
+        marginal_series,
+        full_chain,
+        tol + series_tail,
+    )
+    check_close(
+        "A.2 Lemma 6 step: keep max_{s<t} c_s = 0, joint probability (ocr 653, line 1)",
+        joint_series,
+        full_chain,
+        tol + series_tail,
+    )
     d0_abs_t, _ = ref_split_distributions(P_abs, c, gamma, pi_t)
     swapped = (d0_abs_t * a_abs[None, :]).sum(axis=1) / (1 - gamma)  # sum over x' of (sum over t) terms
-    check_close("A.2 Lemma 6 step: exchange sums over t and x' (line 801)", swapped, joint_series, tol + series_tail)
+    check_close(
+        "A.2 Lemma 6 step: exchange sums over t and x' (ocr 653, line 2)",
+        swapped,
+        joint_series,
+        tol + series_tail,
+    )
     closed = ref_prefix_distribution(P_abs, c, gamma, pi_t) @ a_abs / (1 - gamma)
-    check_close("A.2 Lemma 6 step: sum_t gamma^t P~(x_t = x', b_t = 0) = d~_0 / (1 - gamma) (line 802)", closed,
-                swapped, tol)
+    check_close(
+        "A.2 Lemma 6 step: sum_t gamma^t P~(x_t = x', b_t = 0) = d~_0 / (1 - gamma) (ocr 653, line 3)",
+        closed,
+        swapped,
+        tol,
+    )
     d0_t, _ = ref_split_distributions(P, c, gamma, pi_t)
-    check_close("A.2 Lemma 6 step: substitute Lemmas 3-5 (line 806)", d0_t @ a_bar / (1 - gamma), closed, tol)
+    check_close("A.2 Lemma 6 step: substitute Lemmas 3-5 (ocr 657)", d0_t @ a_bar / (1 - gamma), closed, tol)
 
-    # Lemma 7 (lines 828-844).
+    # Lemma 7 (l. 828-844).
     d0, _ = ref_split_distributions(P, c, gamma, pi)
     lhs7 = (1 - gamma) * (F_t - F)
-    check_close("A.2 Lemma 7 step: (1 - gamma)(F~ - F) = <d_0^pi~, A-bar> (line 830)", lhs7, d0_t @ a_bar, tol)
+    check_close("A.2 Lemma 7 step: (1 - gamma)(F~ - F) = <d_0^pi~, A-bar> (l. 830)", lhs7, d0_t @ a_bar, tol)
     inner, cross = d0 @ a_bar, (d0_t - d0) @ a_bar
-    check_close("A.2 Lemma 7 step: split <d_0^pi, A-bar> + <d_0^pi~ - d_0^pi, A-bar> (line 831)", lhs7, inner + cross,
-                tol)
+    check_close(
+        "A.2 Lemma 7 step: split <d_0^pi, A-bar> + <d_0^pi~ - d_0^pi, A-bar> (l. 831)",
+        lhs7,
+        inner + cross,
+        tol,
+    )
     diff_rows = d0_t - d0
     eps = float(np.max(np.abs(a_bar)))
     for p, q in [(1, np.inf), (2, 2), (np.inf, 1)]:
         holder = np.linalg.norm(diff_rows, ord=p, axis=1) * np.linalg.norm(a_bar, ord=q)
-        check_le(f"A.2 Lemma 7 step: Hoelder lower, p = {p} (line 835)", inner - holder, lhs7, tol)
-        check_le(f"A.2 Lemma 7 step: Hoelder upper, p = {p} (line 836)", lhs7, inner + holder, tol)
-    check_close("A.2 Lemma 7 step: ||A-bar||_inf = eps (line 838)", np.linalg.norm(a_bar, np.inf), eps, 0.0)
+        check_le(f"A.2 Lemma 7 step: Hoelder lower, p = {p} (l. 835)", inner - holder, lhs7, tol)
+        check_le(f"A.2 Lemma 7 step: Hoelder upper, p = {p} (l. 836)", lhs7, inner + holder, tol)
+    check_close("A.2 Lemma 7 step: ||A-bar||_inf = eps (l. 838)", np.linalg.norm(a_bar, np.inf), eps, 0.0)
     l1 = np.abs(diff_rows).sum(axis=1)
-    check_close("A.2 Lemma 7 step: ||d~ - d||_1 = 2 D_TV(d~ || d) (line 838)", l1,
-                2 * (0.5 * np.abs(diff_rows).sum(axis=1)), 0.0)
-    check_close("A.2 Lemma 7 step: <d_0^pi, A-bar> = E_{d_0^pi, pi~}[A_F] (line 842)",
-                inner, np.einsum("yx,xu,xu->y", d0, pi_t, A_F), tol)
+    check_close(
+        "A.2 Lemma 7 step: ||d~ - d||_1 = 2 D_TV(d~ || d) (l. 838)",
+        l1,
+        2 * (0.5 * np.abs(diff_rows).sum(axis=1)),
+        0.0,
+    )
+    check_close(
+        "A.2 Lemma 7 step: <d_0^pi, A-bar> = E_{d_0^pi, pi~}[A_F] (l. 842)",
+        inner,
+        np.einsum("yx,xu,xu->y", d0, pi_t, A_F),
+        tol,
+    )
     support_ok = ~((d0 > 0) & ((pi_t > 0) & (pi == 0)).any(axis=1)[None, :]).any(axis=1)
     ratio = np.divide(pi_t, pi, out=np.zeros_like(pi), where=pi > 0)
     is_form = np.einsum("yx,xu,xu->y", d0, pi * ratio, A_F)
-    check_close("A.2 Lemma 7 step: importance sampling identity (line 843), where pi~ << pi", is_form[support_ok],
-                inner[support_ok], tol)
+    check_close(
+        "A.2 Lemma 7 step: importance sampling identity (l. 843), where pi~ << pi",
+        is_form[support_ok],
+        inner[support_ok],
+        tol,
+    )
 
-    # Lemma 8 (lines 856-909), column convention.
+    # Lemma 8 (l. 856 - ocr 759), column convention.
     perm = np.concatenate([np.flatnonzero(~viol), np.flatnonzero(viol)])
     n_safe = int((~viol).sum())
     for policy in (pi, pi_t):
         P_col = ref_policy_matrix(P_abs, policy).T[np.ix_(perm, perm)]
-        check_close("A.2 Lemma 8 step: block form, O block (line 861)", P_col[:n_safe, n_safe:], 0.0, 0.0)
-        check_close("A.2 Lemma 8 step: block form, I block (line 861)", P_col[n_safe:, n_safe:], np.eye(n - n_safe),
-                    0.0)
+        check_close("A.2 Lemma 8 step: block form, O block (l. 861)", P_col[:n_safe, n_safe:], 0.0, 0.0)
+        # The I block is sum_u pi(u|x) * 1: exact up to the round-off of the policy row's sum.
+        check_close(
+            "A.2 Lemma 8 step: block form, I block (l. 861)",
+            P_col[n_safe:, n_safe:],
+            np.eye(n - n_safe),
+            tol,
+        )
     P0, P0_t = _column_killed(P, c, pi), _column_killed(P, c, pi_t)
-    check_close("A.2 Lemma 8 step: P~_0^pi = (diag(1 - c) P_pi)^T (line 868)", P0,
-                ref_killed_matrix(P, c, pi).T, 0.0)
+    check_close(
+        "A.2 Lemma 8 step: P~_0^pi = (diag(1 - c) P_pi)^T (ocr 725)", P0, ref_killed_matrix(P, c, pi).T, 0.0
+    )
     G, G_t = ref_resolvent(P0, gamma), ref_resolvent(P0_t, gamma)
     d0_col = (1 - gamma) * G  # column x: d~_0^pi(. | x)
     d0_col_t = (1 - gamma) * G_t
@@ -358,31 +459,65 @@ def test_steps_of_lemmas_6_to_8_and_theorem_2(case):
     for _ in range(H):
         series += term
         term = gamma * (P0 @ term)
-    check_close("A.2 Lemma 8 step: d~_0 = (1 - gamma) sum_t (gamma P~_0)^t e_x (line 871)", series, d0.T,
-                tol + gamma**H / (1 - gamma))
-    check_close("A.2 Lemma 8 step: = (1 - gamma)(I - gamma P~_0)^{-1} e_x (line 871)", d0_col, d0.T, tol)
+    check_close(
+        "A.2 Lemma 8 step: d~_0 = (1 - gamma) sum_t (gamma P~_0)^t e_x (ocr 729)",
+        series,
+        d0.T,
+        tol + gamma**H / (1 - gamma),
+    )
+    check_close("A.2 Lemma 8 step: = (1 - gamma)(I - gamma P~_0)^{-1} e_x (ocr 729)", d0_col, d0.T, tol)
     Delta = P0_t - P0
-    check_close("A.2 Lemma 8 step: G^{-1} - G~^{-1} = gamma Delta (line 876)",
-                (np.eye(n) - gamma * P0) - (np.eye(n) - gamma * P0_t), gamma * Delta, tol)
-    check_close("A.2 Lemma 8 step: G~ - G = gamma G~ Delta G (line 880)", G_t - G, gamma * G_t @ Delta @ G, tol)
-    check_close("A.2 Lemma 8 step: d~ - d = gamma (1 - gamma) G~ Delta G e_x (line 884)", d0_col_t - d0_col,
-                gamma * (1 - gamma) * G_t @ Delta @ G, tol)
-    check_close("A.2 Lemma 8 step: d~ - d = gamma G~ Delta d_0^pi (line 885)", d0_col_t - d0_col,
-                gamma * G_t @ Delta @ d0_col, tol)
-    check_close("A.2 Lemma 8 repair: d~ - d = gamma G Delta d_0^pi~ (symmetric identity)", d0_col_t - d0_col,
-                gamma * G @ Delta @ d0_col_t, tol)
+    check_close(
+        "A.2 Lemma 8 step: G^{-1} - G~^{-1} = gamma Delta (ocr 735)",
+        (np.eye(n) - gamma * P0) - (np.eye(n) - gamma * P0_t),
+        gamma * Delta,
+        tol,
+    )
+    check_close(
+        "A.2 Lemma 8 step: G~ - G = gamma G~ Delta G (ocr 739)", G_t - G, gamma * G_t @ Delta @ G, tol
+    )
+    check_close(
+        "A.2 Lemma 8 step: d~ - d = gamma (1 - gamma) G~ Delta G e_x (ocr 743)",
+        d0_col_t - d0_col,
+        gamma * (1 - gamma) * G_t @ Delta @ G,
+        tol,
+    )
+    check_close(
+        "A.2 Lemma 8 step: d~ - d = gamma G~ Delta d_0^pi (ocr 743)",
+        d0_col_t - d0_col,
+        gamma * G_t @ Delta @ d0_col,
+        tol,
+    )
+    check_close(
+        "A.2 Lemma 8 repair: d~ - d = gamma G Delta d_0^pi~ (symmetric identity)",
+        d0_col_t - d0_col,
+        gamma * G @ Delta @ d0_col_t,
+        tol,
+    )
     l1_cols = np.abs(d0_col_t - d0_col).sum(axis=0)
     Dd = Delta @ d0_col  # column x: Delta d_0^pi(. | x)
     norm_G_t = np.linalg.norm(G_t, 1)
-    check_close("A.2 Lemma 8 step: ||d~ - d||_1 = gamma ||G~ Delta d||_1 (line 889)", l1_cols,
-                gamma * np.abs(G_t @ Dd).sum(axis=0), tol)
-    check_le("A.2 Lemma 8 step: <= gamma ||G~||_1 ||Delta d||_1 (line 889)", l1_cols,
-             gamma * norm_G_t * np.abs(Dd).sum(axis=0), tol)
+    check_close(
+        "A.2 Lemma 8 step: ||d~ - d||_1 = gamma ||G~ Delta d||_1 (ocr 747)",
+        l1_cols,
+        gamma * np.abs(G_t @ Dd).sum(axis=0),
+        tol,
+    )
+    check_le(
+        "A.2 Lemma 8 step: <= gamma ||G~||_1 ||Delta d||_1 (ocr 747)",
+        l1_cols,
+        gamma * norm_G_t * np.abs(Dd).sum(axis=0),
+        tol,
+    )
     norm_P0_t = np.linalg.norm(P0_t, 1)
-    check_le("A.2 Lemma 8 step: ||P~_0||_1 <= 1 (line 893)", norm_P0_t, 1.0, tol)
-    check_le("A.2 Lemma 8 step: ||G~||_1 <= sum_t gamma^t ||P~_0||_1^t (line 893)", norm_G_t,
-             1 / (1 - gamma * norm_P0_t), tol)
-    check_le("A.2 Lemma 8 step: ||G~||_1 <= 1/(1-gamma) (line 893)", norm_G_t, 1 / (1 - gamma), tol)
+    check_le("A.2 Lemma 8 step: ||P~_0||_1 <= 1 (ocr 751)", norm_P0_t, 1.0, tol)
+    check_le(
+        "A.2 Lemma 8 step: ||G~||_1 <= sum_t gamma^t ||P~_0||_1^t (ocr 751)",
+        norm_G_t,
+        1 / (1 - gamma * norm_P0_t),
+        tol,
+    )
+    check_le("A.2 Lemma 8 step: ||G~||_1 <= 1/(1-gamma) (ocr 751)", norm_G_t, 1 / (1 - gamma), tol)
     step9 = np.abs(Dd).sum(axis=0)
     step10 = (np.abs(Delta) @ d0_col).sum(axis=0)  # sum_{x', x''} |Delta(x''|x')| d(x')
     abs_t = ref_absorbing_P(P, c)
@@ -391,27 +526,60 @@ def test_steps_of_lemmas_6_to_8_and_theorem_2(case):
     step11 = (inner_abs @ d0_col).sum(axis=0)
     step12 = np.einsum("xuy,xu,xz->z", P, np.abs(dpi), d0_col)
     step12_abs = np.einsum("xuy,xu,xz->z", abs_t, np.abs(dpi), d0_col)
-    step13 = (np.abs(dpi).sum(axis=1) @ d0_col)
+    step13 = np.abs(dpi).sum(axis=1) @ d0_col
     tv = ref_tv(pi_t, pi)
-    check_close("A.2 Lemma 8 step: ||Delta d||_1 written out (line 896)", step9,
-                np.abs(np.einsum("yx,xz->yz", Delta, d0_col)).sum(axis=0), tol)
-    check_le("A.2 Lemma 8 step: <= sum |Delta| d (line 898)", step9, step10, tol)
-    check_close("A.2 Lemma 8 step: |Delta(x''|x')| = |sum_u P~(x''|x',u)(pi~ - pi)| (line 900)", step10, step11, tol)
-    check_le("A.2 Lemma 8 step: <= sum P |pi~ - pi| d, with P as printed (line 901)", step11, step12, tol)
-    check_le("A.2 Lemma 8 step: <= sum P~ |pi~ - pi| d, with P~ (line 901)", step11, step12_abs, tol)
-    check_close("A.2 Lemma 8 step: sum over x'' (line 902)", step12, step13, tol)
-    check_close("A.2 Lemma 8 step: = 2 E_{d_0^pi}[TV] (line 903, reading d_0 of pi)", step13, 2 * tv @ d0_col, tol)
+    check_close(
+        "A.2 Lemma 8 step: ||Delta d||_1 written out (ocr 755, line 1)",
+        step9,
+        np.abs(np.einsum("yx,xz->yz", Delta, d0_col)).sum(axis=0),
+        tol,
+    )
+    check_le("A.2 Lemma 8 step: <= sum |Delta| d (ocr 755, line 2)", step9, step10, tol)
+    check_close(
+        "A.2 Lemma 8 step: |Delta(x''|x')| = |sum_u P~(x''|x',u)(pi~ - pi)| (ocr 755, line 3)",
+        step10,
+        step11,
+        tol,
+    )
+    check_le(
+        "A.2 Lemma 8 step: <= sum P |pi~ - pi| d, with P as printed (ocr 755, line 4)", step11, step12, tol
+    )
+    check_le("A.2 Lemma 8 step: <= sum P~ |pi~ - pi| d, with P~ (ocr 755, line 4)", step11, step12_abs, tol)
+    check_close("A.2 Lemma 8 step: sum over x'' (ocr 755, line 5)", step12, step13, tol)
+    check_close(
+        "A.2 Lemma 8 step: = 2 E_{d_0^pi}[TV] (ocr 755, line 6, reading d_0 of pi)",
+        step13,
+        2 * tv @ d0_col,
+        tol,
+    )
     bound = 2 * gamma / (1 - gamma) * (tv @ d0_col)
-    check_le("A.2 Lemma 8 step: conclusion with d_0 of pi (line 908, reading of the statement)", l1_cols, bound, tol)
-    check_le("A.2 Lemma 8 step: conclusion with d_0 of pi~ (line 908 as printed)", l1_cols,
-             2 * gamma / (1 - gamma) * (tv @ d0_col_t), tol)
+    check_le(
+        "A.2 Lemma 8 step: conclusion with d_0 of pi (ocr 759, reading of the statement)",
+        l1_cols,
+        bound,
+        tol,
+    )
+    check_le(
+        "A.2 Lemma 8 step: conclusion with d_0 of pi~ (ocr 759 as printed)",
+        l1_cols,
+        2 * gamma / (1 - gamma) * (tv @ d0_col_t),
+        tol,
+    )
 
-    # Theorem 2 (line 931): Lemma 7's bounds with the divergence bounded by Lemma 8.
+    # Theorem 2 (l. 931): Lemma 7's bounds with the divergence bounded by Lemma 8.
     tv_div = 0.5 * l1_cols
-    check_le("A.2 Theorem 2 step: 2 eps D_TV(d~ || d) <= 2 gamma eps / (1 - gamma) E_{d_0^pi}[TV] (line 931)",
-             2 * eps * tv_div, gamma * eps / (1 - gamma) * 2 * (tv @ d0_col), tol)
-    check_close("A.2 Theorem 2 step: Lemma 7's L (IS form) = Theorem 2's L where pi~ << pi (line 921)",
-                is_form[support_ok], inner[support_ok], tol)
+    check_le(
+        "A.2 Theorem 2 step: 2 eps D_TV(d~ || d) <= 2 gamma eps / (1 - gamma) E_{d_0^pi}[TV] (l. 931)",
+        2 * eps * tv_div,
+        gamma * eps / (1 - gamma) * 2 * (tv @ d0_col),
+        tol,
+    )
+    check_close(
+        "A.2 Theorem 2 step: Lemma 7's L (IS form) = Theorem 2's L where pi~ << pi (l. 921)",
+        is_form[support_ok],
+        inner[support_ok],
+        tol,
+    )
 
 
 def _lemma6_counterexample() -> tuple[FiniteMDP, PolicyPair]:
@@ -429,12 +597,15 @@ def _lemma6_counterexample() -> tuple[FiniteMDP, PolicyPair]:
     return mdp, PolicyPair(pi, pi_tilde, False)
 
 
-@pytest.mark.xfail(strict=True, reason="L6-1: Lemma 6's proof (line 800) writes a conditional probability "
-                   "P~(x_t = x' | x, pi~, max c = 0); only the joint probability gives d_0")
+@pytest.mark.xfail(
+    strict=True,
+    reason="L6-1: Lemma 6's proof (ocr 653) writes a conditional probability "
+    "P~(x_t = x' | x, pi~, max c = 0); only the joint probability gives d_0",
+)
 @example(case=_lemma6_counterexample())
 @given(mdp_and_pair())
 def test_lemma6_conditional_reading(case):
-    """Line 800 read literally: ``P~(x_t = x' | x, pi~, max_{s<t} c_s = 0)`` as a conditional probability.
+    """Ocr 653 read literally: ``P~(x_t = x' | x, pi~, max_{s<t} c_s = 0)`` as a conditional probability.
 
     The conditional is the joint probability divided by ``P(max_{s<t} c_s = 0)`` (0 where that is 0).
     """
@@ -442,8 +613,11 @@ def test_lemma6_conditional_reading(case):
     P, c, gamma = dense_model(mdp)
     P_abs = ref_absorbing_P(P, c)
     F = ref_cdf(P, c, gamma, pair.pi)
-    a_abs = np.einsum("xu,xu->x", pair.pi_tilde,
-                      ref_feasibility_advantage(P_abs, c, gamma, ref_cdf(P_abs, c, gamma, pair.pi)))
+    a_abs = np.einsum(
+        "xu,xu->x",
+        pair.pi_tilde,
+        ref_feasibility_advantage(P_abs, c, gamma, ref_cdf(P_abs, c, gamma, pair.pi)),
+    )
     H = series_horizon(gamma)
     conditional = np.zeros(mdp.n_states)
     for t, (j0, _) in enumerate(augmented_powers(P_abs, c, pair.pi_tilde, H)):
@@ -451,8 +625,12 @@ def test_lemma6_conditional_reading(case):
         cond = np.divide(j0, mass, out=np.zeros_like(j0), where=mass > 0)
         conditional += gamma**t * (cond @ a_abs)
     tail = gamma**H * float(np.max(np.abs(a_abs), initial=0.0)) / (1 - gamma)
-    check_close("A.2 Lemma 6 step: line 800 with the conditional probability", conditional,
-                ref_cdf(P_abs, c, gamma, pair.pi_tilde) - F, roundoff_tol(gamma, mdp.n_states) + tail)
+    check_close(
+        "A.2 Lemma 6 step: ocr 653 with the conditional probability",
+        conditional,
+        ref_cdf(P_abs, c, gamma, pair.pi_tilde) - F,
+        roundoff_tol(gamma, mdp.n_states) + tail,
+    )
 
 
 def _lemma8_counterexample() -> tuple[FiniteMDP, PolicyPair]:
@@ -487,22 +665,32 @@ def _lemma8_small_counterexample() -> tuple[FiniteMDP, PolicyPair]:
     return mdp, PolicyPair(pi, np.array([[0.5, 0.5], [1.0, 0.0]]), False)
 
 
-@pytest.mark.xfail(strict=True, reason="L8-1: the last equality of Lemma 8's Delta-chain (line 903) holds "
-                   "with d_0^pi, not with the printed d_0^pi~")
+@pytest.mark.xfail(
+    strict=True,
+    reason="L8-1: the last equality of Lemma 8's Delta-chain (ocr 755) holds "
+    "with d_0^pi, not with the printed d_0^pi~",
+)
 @example(case=_lemma8_counterexample())
 @given(mdp_and_pair())
 def test_lemma8_last_equality_as_printed(case):
-    """Line 903 as printed: ``sum_{x', u'} |pi~ - pi| d~_0^pi(x'|x) = 2 E_{x' ~ d~_0^{pi~}(.|x)}[TV]``."""
+    """Ocr 755 (last line) as printed.
+
+    ``sum_{x', u'} |pi~ - pi| d~_0^pi(x'|x) = 2 E_{x' ~ d~_0^{pi~}(.|x)}[TV]``.
+    """
     mdp, pair = case
     P, c, gamma = dense_model(mdp)
     d0 = ref_prefix_distribution(P, c, gamma, pair.pi)
     d0_t = ref_prefix_distribution(P, c, gamma, pair.pi_tilde)
     tv = ref_tv(pair.pi_tilde, pair.pi)
-    check_close("A.2 Lemma 8 step: line 903 with d_0 of pi~ (as printed)", d0 @ (2 * tv), d0_t @ (2 * tv),
-                roundoff_tol(gamma, mdp.n_states))
+    check_close(
+        "A.2 Lemma 8 step: ocr 755 with d_0 of pi~ (as printed)",
+        d0 @ (2 * tv),
+        d0_t @ (2 * tv),
+        roundoff_tol(gamma, mdp.n_states),
+    )
 
 
-@pytest.mark.xfail(strict=True, reason="L8-1: line 903 as printed, 2-state example")
+@pytest.mark.xfail(strict=True, reason="L8-1: ocr 755 as printed, 2-state example")
 def test_lemma8_last_equality_small_counterexample():
-    """The 2-state counterexample to line 903 as printed (deterministic)."""
+    """The 2-state counterexample to ocr 755 as printed (deterministic)."""
     test_lemma8_last_equality_as_printed.hypothesis.inner_test(_lemma8_small_counterexample())

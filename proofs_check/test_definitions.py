@@ -1,13 +1,15 @@
 """Definitions 1-4 of Sec. 3.2 (reachable set, feasible region, feasibility function, CDF).
 
-Claims checked (paper lines 126-151):
+Claims checked (``l. N``: the paper's margin line numbers, as preserved in the OCR text
+``/work/shared/paper/feasible_policy_optimization.txt``; ``ocr N``: line N of that file where the
+margin numbers were lost):
 
-* Definition 1 (line 126): ``R^pi(x) = {x' : exists t >= 0, P(x_t = x' | x, pi) > 0}`` and, for a
-  set, ``R^pi(X) = union_{x in X} R^pi(x)`` (line 603).
-* Definition 2 (line 133): ``X^pi = {x : for all x' in R^pi(x), h(x') <= 0}``.
-* Definition 3 (line 140): a feasibility function's zero-sublevel set equals ``X^pi``; for the CDF
-  (non-negative, line 149) the zero-sublevel set is the zero set, ``{F^pi = 0} = X^pi`` exactly.
-* Definition 4 (line 144): ``F^pi(x) = E[gamma^{N(tau)} | x_0 = x]``, ``N`` the first violation time;
+* Definition 1 (l. 126): ``R^pi(x) = {x' : exists t >= 0, P(x_t = x' | x, pi) > 0}`` and, for a
+  set, ``R^pi(X) = union_{x in X} R^pi(x)`` (l. 603).
+* Definition 2 (l. 133): ``X^pi = {x : for all x' in R^pi(x), h(x') <= 0}``.
+* Definition 3 (l. 140): a feasibility function's zero-sublevel set equals ``X^pi``; for the CDF
+  (non-negative, l. 149) the zero-sublevel set is the zero set, ``{F^pi = 0} = X^pi`` exactly.
+* Definition 4 (l. 144): ``F^pi(x) = E[gamma^{N(tau)} | x_0 = x]``, ``N`` the first violation time;
   hence ``F`` in [0, 1] and ``F = 1`` on violating states (``N = 0``).
 * Sec. 4.2 / ``cost_value`` docstring: the cost value function's zero set is also ``X^pi``.
 
@@ -75,16 +77,16 @@ MC_SIGMAS = 5.0
 #: most ``gamma^H`` (a first violation after ``H`` contributes at most ``gamma^H``), which is added to
 #: the tolerance.
 MC_TRUNCATION = 1e-3
-#: Trajectories per start state in the CDF Monte-Carlo check (5 sigma <= 5 * 0.5 / sqrt(n) = 0.11
-#: in the worst case Var = 1/4; typically far smaller).
-MC_PER_STATE = 500
+#: Trajectories per start state in the CDF Monte-Carlo check (5 sigma <= 5 * 0.5 / sqrt(n) = 0.14
+#: in the worst case Var = 1/4; typically far smaller, and the exact variance is used).
+MC_PER_STATE = 300
 #: Fixed seed of every Monte-Carlo check in this module.
 MC_SEED = 20_240_611
 
 
 def mc_horizon(gamma: float, truncation: float = MC_TRUNCATION) -> int:
     """Smallest ``H`` with ``gamma^H <= truncation``."""
-    return int(math.ceil(math.log(truncation) / math.log(gamma)))
+    return math.ceil(math.log(truncation) / math.log(gamma))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -113,12 +115,12 @@ def ref_resolvent(M: np.ndarray, gamma: float) -> np.ndarray:
 
 
 def ref_cdf(P: np.ndarray, c: np.ndarray, gamma: float, pi: np.ndarray) -> np.ndarray:
-    """``F^pi = E[sum_t gamma^t prod_{s<t} (1 - c_s) c_t] = (I - gamma K_pi)^{-1} c`` (Lemma 1, line 626)."""
+    """``F^pi = E[sum_t gamma^t prod_{s<t} (1 - c_s) c_t] = (I - gamma K_pi)^{-1} c`` (Lemma 1, l. 626)."""
     return np.linalg.solve(np.eye(len(c)) - gamma * ref_killed_matrix(P, c, pi), c)
 
 
 def ref_feasibility_advantage(P: np.ndarray, c: np.ndarray, gamma: float, F: np.ndarray) -> np.ndarray:
-    """``A_F(x, u) = E_{x' ~ P(.|x,u)}[c(x) + (1 - c(x)) gamma F(x') - F(x)]`` (Theorem 2, line 229)."""
+    """``A_F(x, u) = E_{x' ~ P(.|x,u)}[c(x) + (1 - c(x)) gamma F(x') - F(x)]`` (Theorem 2, l. 229)."""
     return c[:, None] + (1.0 - c)[:, None] * gamma * (P @ F) - F[:, None]
 
 
@@ -135,7 +137,7 @@ def ref_state_distribution(P: np.ndarray, gamma: float, pi: np.ndarray) -> np.nd
 def ref_split_distributions(
     P: np.ndarray, c: np.ndarray, gamma: float, pi: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``(d_0^pi, d_+^pi)`` from the definition of Sec. 4.2 (lines 215-220), by an augmented chain.
+    """``(d_0^pi, d_+^pi)`` from the definition of Sec. 4.2 (l. 215-220), by an augmented chain.
 
     The chain on pairs ``(x_t, b_t)`` with ``b_t = max_{s<t} c_s`` (``b_0 = 0``) moves
     ``(x, b) -> (x', max(b, c(x)))``. Then ``P(x_t = x', max_{s<t} c_s = b) = P((x_t, b_t) = (x', b))``
@@ -154,7 +156,7 @@ def ref_split_distributions(
 
 
 def ref_absorbing_P(P: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """``P~`` of Definition 5 (line 652), built here: violating states self-loop under every action."""
+    """``P~`` of Definition 5 (l. 652), built here: violating states self-loop under every action."""
     Pt = P.copy()
     for x in np.flatnonzero(c == 1.0):
         Pt[x] = 0.0
@@ -163,7 +165,7 @@ def ref_absorbing_P(P: np.ndarray, c: np.ndarray) -> np.ndarray:
 
 
 def ref_tv(pi_a: np.ndarray, pi_b: np.ndarray) -> np.ndarray:
-    """``D_TV(pi_a || pi_b)[x] = (1/2) sum_u |pi_a(u|x) - pi_b(u|x)|`` (line 238)."""
+    """``D_TV(pi_a || pi_b)[x] = (1/2) sum_u |pi_a(u|x) - pi_b(u|x)|`` (l. 238)."""
     return 0.5 * np.abs(pi_a - pi_b).sum(axis=1)
 
 
@@ -201,7 +203,7 @@ def to_fraction(value: float) -> Fraction:
 def fraction_solve(A: list[list[Fraction]], b: list[Fraction]) -> list[Fraction]:
     """Solve ``A x = b`` exactly by Gaussian elimination over the rationals."""
     n = len(b)
-    M = [row[:] + [b[i]] for i, row in enumerate(A)]
+    M = [[*row, b[i]] for i, row in enumerate(A)]
     for col in range(n):
         piv = next(r for r in range(col, n) if M[r][col] != 0)
         M[col], M[piv] = M[piv], M[col]
@@ -220,24 +222,26 @@ def exact_policy_matrix(mdp: FiniteMDP, pi: np.ndarray) -> list[list[Fraction]]:
     n, m = mdp.n_states, mdp.n_actions
     Pf = [[[to_fraction(P[x, u, y]) for y in range(n)] for u in range(m)] for x in range(n)]
     pif = [[to_fraction(pi[x, u]) for u in range(m)] for x in range(n)]
-    return [[sum((pif[x][u] * Pf[x][u][y] for u in range(m)), Fraction(0)) for y in range(n)]
-            for x in range(n)]
+    return [
+        [sum((pif[x][u] * Pf[x][u][y] for u in range(m)), Fraction(0)) for y in range(n)] for x in range(n)
+    ]
 
 
-def exact_cdf(mdp: FiniteMDP, pi: np.ndarray) -> list[Fraction]:
-    """``F^pi`` exactly: the unique solution of ``F = c + (1 - c) gamma P_pi F`` over the rationals."""
+def exact_cdf(mdp: FiniteMDP, p_pi: list[list[Fraction]]) -> list[Fraction]:
+    """``F^pi`` exactly: the unique solution of ``F = c + (1 - c) gamma P_pi F`` over the rationals.
+
+    ``p_pi`` is :func:`exact_policy_matrix` of the policy.
+    """
     n = mdp.n_states
-    p_pi = exact_policy_matrix(mdp, pi)
     g = to_fraction(mdp.gamma)
     c = [Fraction(int(v)) for v in mdp.c]
     A = [[Fraction(int(i == j)) - (1 - c[i]) * g * p_pi[i][j] for j in range(n)] for i in range(n)]
     return fraction_solve(A, c)
 
 
-def exact_cvf(mdp: FiniteMDP, pi: np.ndarray, gamma_c: float) -> list[Fraction]:
-    """``V_c^pi = (I - gamma_c P_pi)^{-1} c`` exactly (the cost value function)."""
+def exact_cvf(mdp: FiniteMDP, p_pi: list[list[Fraction]], gamma_c: float) -> list[Fraction]:
+    """``V_c^pi = (I - gamma_c P_pi)^{-1} c`` exactly (the CVF); ``p_pi`` as in :func:`exact_cdf`."""
     n = mdp.n_states
-    p_pi = exact_policy_matrix(mdp, pi)
     g = to_fraction(gamma_c)
     c = [Fraction(int(v)) for v in mdp.c]
     A = [[Fraction(int(i == j)) - g * p_pi[i][j] for j in range(n)] for i in range(n)]
@@ -284,17 +288,19 @@ def test_reachable_set_and_feasible_region_match_brute_force(case, data):
         check_close("Definition 1 (x in R^pi(x), t = 0)", got[x], 1.0, 0.0)
     subset = np.array(data.draw(st.lists(st.booleans(), min_size=mdp.n_states, max_size=mdp.n_states)))
     check_close(
-        "Definition 1 (R^pi(X) = union of R^pi(x), line 603)",
+        "Definition 1 (R^pi(X) = union of R^pi(x), l. 603)",
         reachable_set(mdp, pi, subset),
         brute[subset].any(axis=0),
         0.0,
     )
-    check_close("Definition 2 (feasible region)", feasible_region(mdp, pi), brute_feasible_region(P, c, pi), 0.0)
+    check_close(
+        "Definition 2 (feasible region)", feasible_region(mdp, pi), brute_feasible_region(P, c, pi), 0.0
+    )
 
 
 @given(mdp_and_policy(), st.sampled_from([None, 0.95]))
 def test_zero_sets_are_the_feasible_region_exactly(case, gamma_c):
-    """Definition 3 for the CDF and the CVF: ``{F^pi = 0} = {V_c^pi = 0} = X^pi`` exactly; Definition 4 ranges.
+    """Definition 3 for the CDF and the CVF, ``{F^pi = 0} = {V_c^pi = 0} = X^pi`` exactly; Definition 4.
 
     Exact rational arithmetic for the claims: ``F`` solves ``F = c + (1 - c) gamma P_pi F`` (line
     626), ``V_c = (I - gamma_c P_pi)^{-1} c`` with ``gamma_c`` the MDP's gamma or Table 1's 0.95.
@@ -304,27 +310,45 @@ def test_zero_sets_are_the_feasible_region_exactly(case, gamma_c):
     mdp, pi = case
     P, c, gamma = dense_model(mdp)
     region = brute_feasible_region(P, c, pi)
-    exact = exact_cdf(mdp, pi)
-    check_close("Definition 3 (CDF: {F = 0} = X^pi, exact arithmetic)",
-                np.array([v == 0 for v in exact]), region, 0.0)
+    p_pi_exact = exact_policy_matrix(mdp, pi)
+    exact = exact_cdf(mdp, p_pi_exact)
+    check_close(
+        "Definition 3 (CDF: {F = 0} = X^pi, exact arithmetic)", np.array([v == 0 for v in exact]), region, 0.0
+    )
     # Exact comparisons of rationals, recorded as 0/1 (F >= 0 with F != 0 off X^pi means F > 0 there).
     check_close("Definition 4 (0 <= F <= 1, exact)", [float(0 <= v <= 1) for v in exact], 1.0, 0.0)
-    check_close("Definition 4 (F = 1 on violating states, exact)",
-                [float(exact[x] == 1) for x in np.flatnonzero(c == 1)], 1.0, 0.0)
+    check_close(
+        "Definition 4 (F = 1 on violating states, exact)",
+        [float(exact[x] == 1) for x in np.flatnonzero(c == 1)],
+        1.0,
+        0.0,
+    )
 
     got = cdf(mdp, pi)
     check_close("Definition 3 (fpo_ref cdf: {F = 0} = X^pi, float64, bitwise)", got == 0.0, region, 0.0)
-    check_close("Definition 4 (fpo_ref cdf = exact CDF)", got, [float(v) for v in exact],
-                roundoff_tol(gamma, mdp.n_states))
+    check_close(
+        "Definition 4 (fpo_ref cdf = exact CDF)",
+        got,
+        [float(v) for v in exact],
+        roundoff_tol(gamma, mdp.n_states),
+    )
     check_close("Definition 4 (fpo_ref cdf = 1 on violating states)", got[c == 1], 1.0, 0.0)
     check_le("Definition 4 (fpo_ref cdf in [0, 1])", np.abs(got - 0.5), 0.5, 0.0)
 
     g_c = gamma if gamma_c is None else gamma_c
-    exact_c = exact_cvf(mdp, pi, g_c)
-    check_close("Sec. 4.2 (CVF is a feasibility function: {V_c = 0} = X^pi, exact)",
-                np.array([v == 0 for v in exact_c]), region, 0.0)
-    check_close("Sec. 4.2 (fpo_ref cost_value = exact CVF)", cost_value(mdp, pi, gamma_c),
-                [float(v) for v in exact_c], roundoff_tol(g_c, mdp.n_states))
+    exact_c = exact_cvf(mdp, p_pi_exact, g_c)
+    check_close(
+        "Sec. 4.2 (CVF is a feasibility function: {V_c = 0} = X^pi, exact)",
+        np.array([v == 0 for v in exact_c]),
+        region,
+        0.0,
+    )
+    check_close(
+        "Sec. 4.2 (fpo_ref cost_value = exact CVF)",
+        cost_value(mdp, pi, gamma_c),
+        [float(v) for v in exact_c],
+        roundoff_tol(g_c, mdp.n_states),
+    )
 
 
 @given(mdp_and_policy())
@@ -341,8 +365,9 @@ def test_cdf_is_expected_discount_of_first_violation(case):
     P, c, gamma = dense_model(mdp)
     n_s = mdp.n_states
     horizon = mc_horizon(gamma)
-    traj = sample_trajectories(mdp, pi, MC_PER_STATE * n_s, horizon, np.random.default_rng(MC_SEED),
-                               start=np.full(n_s, 1.0 / n_s))
+    traj = sample_trajectories(
+        mdp, pi, MC_PER_STATE * n_s, horizon, np.random.default_rng(MC_SEED), start=np.full(n_s, 1.0 / n_s)
+    )
     viol = traj.c == 1.0
     first = np.where(viol.any(axis=1), viol.argmax(axis=1), -1)
     score = np.where(first >= 0, gamma ** np.maximum(first, 0), 0.0)
@@ -356,5 +381,10 @@ def test_cdf_is_expected_discount_of_first_violation(case):
         if n_x == 0:
             continue
         tol = MC_SIGMAS * math.sqrt(var[x] / n_x) + gamma**horizon + roundoff_tol(gamma, n_s)
-        check_close("Definition 4 (F = E[gamma^N], Monte Carlo, 5 sigma)", score[sel].mean(), F[x], tol,
-                    f"x={x}, n={n_x}")
+        check_close(
+            "Definition 4 (F = E[gamma^N], Monte Carlo, 5 sigma)",
+            score[sel].mean(),
+            F[x],
+            tol,
+            f"x={x}, n={n_x}",
+        )

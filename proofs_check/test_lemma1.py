@@ -1,4 +1,4 @@
-"""Lemma 1 (App. A.2, line 623): the CDF difference lemma.
+"""Lemma 1 (App. A.2, l. 623): the CDF difference lemma.
 
     For any policies pi~ and pi, and for any state x,
     F^{pi~}(x) - F^pi(x) = E_{tau ~ pi~}[ sum_t gamma^t prod_{s<t} (1 - c_s) A_F^pi(x_t, u_t) | x_0 = x ].
@@ -8,7 +8,7 @@ state) ``E[prod_{s<t} (1 - c_s) g(x_t, u_t)] = (K~^t a)(x)`` for ``a(x) = sum_u 
 so the right-hand side is the killed-chain resolvent ``(I - gamma K~)^{-1} a`` applied to the
 ``pi~``-average of ``A_F^pi``; it is also evaluated as the series ``sum_{t<H} gamma^t K~^t a`` with
 the tail bounded by ``gamma^H max|a| / (1 - gamma)``. ``F`` on both sides is this module's closed form
-``(I - gamma K)^{-1} c`` (line 626), and ``A_F`` the definition of Theorem 2 (line 229). The
+``(I - gamma K)^{-1} c`` (l. 626), and ``A_F`` the definition of Theorem 2 (l. 229). The
 ``fpo_ref.tabular`` functions ``cdf`` and ``feasibility_advantage`` are compared with these.
 """
 
@@ -63,6 +63,10 @@ def test_lemma1_cdf_difference(case):
 
     # The package's CDF and A_F are the objects of the lemma.
     check_close("Definition 4 (fpo_ref cdf = (I - gamma K)^{-1} c)", cdf(mdp, pair.pi), F, tol)
-    check_close("Theorem 2 (fpo_ref feasibility_advantage = definition of A_F)",
-                feasibility_advantage(mdp, pair.pi), A_F, tol)
+    check_close(
+        "Theorem 2 (fpo_ref feasibility_advantage = definition of A_F)",
+        feasibility_advantage(mdp, pair.pi),
+        A_F,
+        tol,
+    )
     check_close("Lemma 1 (with fpo_ref cdf)", cdf(mdp, pair.pi_tilde) - cdf(mdp, pair.pi), rhs, tol)

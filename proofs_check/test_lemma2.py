@@ -1,9 +1,9 @@
-"""Lemma 2 (App. A.2, line 656): the difference lemma in the constraint-absorbing MDP, without the product.
+"""Lemma 2 (App. A.2, l. 656): the difference lemma in the constraint-absorbing MDP, without the product.
 
     In a constraint-absorbing MDP M~, for any policies pi~ and pi, and any state x,
     F~^{pi~}(x) - F~^pi(x) = E_{tau ~ (pi~, P~)}[ sum_t gamma^t A~_F^pi(x_t, u_t) | x_0 = x ].
 
-Independent computation. ``P~`` is built here from Definition 5 (line 652): violating states
+Independent computation. ``P~`` is built here from Definition 5 (l. 652): violating states
 self-loop under every action; ``fpo_ref.tabular.absorbing_mdp`` must produce the same array. The
 CDFs ``F~`` and the advantage ``A~_F`` are computed *in* ``M~`` (closed form ``(I - gamma diag(1-c)
 P~_pi)^{-1} c`` and Theorem 2's definition with ``P~``), and the right-hand side is the resolvent of

@@ -1,4 +1,4 @@
-"""Lemma 3 (App. A.2, line 683): CDF equivalence, ``F~^pi(x) = F^pi(x)`` for every policy and state.
+"""Lemma 3 (App. A.2, l. 683): CDF equivalence, ``F~^pi(x) = F^pi(x)`` for every policy and state.
 
 Independent computation: both CDFs by this module's closed form ``(I - gamma diag(1 - c) P_pi)^{-1}
 c``, once with ``P`` and once with ``P~`` built here from Definition 5, and, as a second
@@ -37,4 +37,6 @@ def test_lemma3_cdf_equivalence(case):
     check_close("Lemma 3", F_abs, F, tol)
     occupancy = (1.0 - gamma) * ref_resolvent(ref_policy_matrix(P_abs, pi), gamma) @ c
     check_close("Lemma 3 (F~ as discounted occupancy of absorbing violations)", occupancy, F, tol)
-    check_close("Lemma 3 (with fpo_ref cdf and absorbing_mdp)", cdf(absorbing_mdp(mdp), pi), cdf(mdp, pi), tol)
+    check_close(
+        "Lemma 3 (with fpo_ref cdf and absorbing_mdp)", cdf(absorbing_mdp(mdp), pi), cdf(mdp, pi), tol
+    )

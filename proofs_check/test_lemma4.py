@@ -1,4 +1,4 @@
-"""Lemma 4 (App. A.2, line 745): feasibility advantage equivalence, ``A~_F^pi(x, u) = A_F^pi(x, u)``.
+"""Lemma 4 (App. A.2, l. 745): feasibility advantage equivalence, ``A~_F^pi(x, u) = A_F^pi(x, u)``.
 
 For every policy, state and action. Independent computation: each side uses its own MDP's CDF
 (``F~`` solved in ``M~``, ``F`` in ``M``, closed forms of this module) and its own transition kernel in
@@ -32,5 +32,6 @@ def test_lemma4_feasibility_advantage_equivalence(case):
     A = ref_feasibility_advantage(P, c, gamma, ref_cdf(P, c, gamma, pi))
     A_abs = ref_feasibility_advantage(P_abs, c, gamma, ref_cdf(P_abs, c, gamma, pi))
     check_close("Lemma 4", A_abs, A, tol)
-    check_close("Lemma 4 (with fpo_ref feasibility_advantage)",
-                feasibility_advantage(absorbing_mdp(mdp), pi), A, tol)
+    check_close(
+        "Lemma 4 (with fpo_ref feasibility_advantage)", feasibility_advantage(absorbing_mdp(mdp), pi), A, tol
+    )

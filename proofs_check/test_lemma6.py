@@ -1,4 +1,7 @@
-"""Lemma 6 (App. A.2, line 790): the CDF difference as an expectation under the new prefix distribution.
+"""Lemma 6 (App. A.2, ocr 643): the CDF difference as an expectation under the new prefix distribution.
+
+(``ocr N`` is line N of ``/work/shared/paper/feasible_policy_optimization.txt``; the OCR lost the
+paper's margin line numbers here.)
 
     For any policies pi~ and pi, and state x,
     F^{pi~}(x) - F^pi(x) = 1/(1 - gamma) E_{x' ~ d_0^{pi~}(.|x), u' ~ pi~(.|x')}[A_F^pi(x', u')].
@@ -38,6 +41,9 @@ def test_lemma6_difference_under_prefix_distribution(case):
     check_close("Lemma 6", F_tilde - F, d0_tilde @ a / (1.0 - gamma), tol)
 
     a_pkg = np.einsum("xu,xu->x", pair.pi_tilde, feasibility_advantage(mdp, pair.pi))
-    check_close("Lemma 6 (with fpo_ref cdf, prefix_distribution, feasibility_advantage)",
-                cdf(mdp, pair.pi_tilde) - cdf(mdp, pair.pi),
-                prefix_distribution(mdp, pair.pi_tilde) @ a_pkg / (1.0 - gamma), tol)
+    check_close(
+        "Lemma 6 (with fpo_ref cdf, prefix_distribution, feasibility_advantage)",
+        cdf(mdp, pair.pi_tilde) - cdf(mdp, pair.pi),
+        prefix_distribution(mdp, pair.pi_tilde) @ a_pkg / (1.0 - gamma),
+        tol,
+    )

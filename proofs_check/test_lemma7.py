@@ -1,4 +1,4 @@
-"""Lemma 7 (App. A.2, line 810): CPO-style bounds with the prefix-distribution divergence.
+"""Lemma 7 (App. A.2, l. 810): CPO-style bounds with the prefix-distribution divergence.
 
     For any policies pi~ and pi, and any state x, define
     L^pi_{pi~}(x) = E_{x' ~ d_0^pi(.|x), u' ~ pi(.|x')}[ pi~(u'|x') / pi(u'|x') A_F^pi(x', u') ],
@@ -8,14 +8,15 @@
     and the bounds are tight (pi~ = pi: both sides identically zero).
 
 ``D_TV`` of the sub-probability rows ``d_0`` is ``(1/2) ||d_0^{pi~} - d_0^pi||_1`` (the proof's
-choice ``p = 1``, line 838).
+choice ``p = 1``, l. 838).
 
 The importance ratio needs ``pi(u'|x') > 0`` wherever ``pi~(u'|x') > 0`` (for ``x'`` with
 ``d_0^pi(x'|x) > 0``); the lemma does not say so. Where that holds the lemma is checked as stated
 (``L`` in importance-ratio form). Where it fails the IS form is undefined; the proof's last step
-(line 841) really uses ``L = E_{d_0^pi, pi~}[A_F^pi]`` (the form Theorem 2 states), and the bounds
-are checked with that. ``test_lemma7_importance_ratio_form_for_all_pairs`` (strict xfail) shows that the usual
-numerical convention ``0 * (pi~ / 0) := 0`` (sum over ``supp pi`` only) breaks either bound.
+(l. 841) really uses ``L = E_{d_0^pi, pi~}[A_F^pi]`` (the form Theorem 2 states), and the bounds
+are checked with that. ``test_lemma7_importance_ratio_form_for_all_pairs`` (strict xfail) shows
+that the usual numerical convention ``0 * (pi~ / 0) := 0`` (sum over ``supp pi`` only) breaks
+either bound.
 
 Independent computation: ``d_0`` by the augmented chain of ``proofs_check.test_definitions``, ``F``
 and ``A_F`` by its closed forms.
@@ -42,7 +43,7 @@ from proofs_check.test_definitions import (
 
 
 def lemma7_terms(mdp: FiniteMDP, pi: np.ndarray, pi_tilde: np.ndarray) -> dict[str, np.ndarray]:
-    """``F~ - F``, ``L`` (direct and IS form over ``supp pi``), ``eps``, ``D_TV(d_0~ || d_0)`` per start state."""
+    """``F~ - F``, ``L`` (direct; IS over ``supp pi``), ``eps``, ``D_TV(d_0~ || d_0)`` per start state."""
     P, c, gamma = dense_model(mdp)
     F = ref_cdf(P, c, gamma, pi)
     A_F = ref_feasibility_advantage(P, c, gamma, F)
@@ -78,8 +79,12 @@ def test_lemma7_bounds(case, swap):
     t = lemma7_terms(mdp, pi, pi_tilde)
     tol = roundoff_tol(float(t["gamma"]), mdp.n_states, power=3)
     ac = t["abs_cont"]
-    check_close("Lemma 7 (IS form of L = E_{d_0^pi, pi~}[A_F], where pi~ << pi)", t["L_is"][ac],
-                t["L_direct"][ac], tol)
+    check_close(
+        "Lemma 7 (IS form of L = E_{d_0^pi, pi~}[A_F], where pi~ << pi)",
+        t["L_is"][ac],
+        t["L_direct"][ac],
+        tol,
+    )
     check_lemma7("Lemma 7 (IS form of L, where pi~ << pi)", t, t["L_is"], ac, tol)
     check_lemma7("Lemma 7 (L = E_{d_0^pi, pi~}[A_F], all pairs)", t, t["L_direct"], np.ones_like(ac), tol)
 
@@ -103,16 +108,24 @@ def _hypothesis_counterexample() -> tuple[FiniteMDP, PolicyPair]:
     return mdp, PolicyPair(pi, np.full((2, 4), 0.25), False)
 
 
-@pytest.mark.xfail(strict=True, reason="L7-1: Lemma 7 with the IS form of L needs supp pi~ within supp pi; "
-                   "with 0 * (pi~/0) := 0 either bound can fail")
+@pytest.mark.xfail(
+    strict=True,
+    reason="L7-1: Lemma 7 with the IS form of L needs supp pi~ within supp pi; "
+    "with 0 * (pi~/0) := 0 either bound can fail",
+)
 @example(case=_hypothesis_counterexample())
 @given(mdp_and_pair())
 def test_lemma7_importance_ratio_form_for_all_pairs(case):
-    """Lemma 7 as stated (IS-form ``L``, summed over ``supp pi``) for every pair, absolutely continuous or not."""
+    """Lemma 7 as stated (IS-form ``L`` summed over ``supp pi``) for every pair, ``pi~ << pi`` or not."""
     mdp, pair = case
     t = lemma7_terms(mdp, pair.pi, pair.pi_tilde)
-    check_lemma7("Lemma 7 (IS form of L, any supports)", t, t["L_is"], np.ones(mdp.n_states, dtype=bool),
-                 roundoff_tol(mdp.gamma, mdp.n_states, power=3))
+    check_lemma7(
+        "Lemma 7 (IS form of L, any supports)",
+        t,
+        t["L_is"],
+        np.ones(mdp.n_states, dtype=bool),
+        roundoff_tol(mdp.gamma, mdp.n_states, power=3),
+    )
 
 
 def _support_counterexample() -> tuple[FiniteMDP, np.ndarray, np.ndarray]:
@@ -128,17 +141,25 @@ def _support_counterexample() -> tuple[FiniteMDP, np.ndarray, np.ndarray]:
     return mdp, pi, pi_tilde
 
 
-@pytest.mark.xfail(strict=True, reason="L7-1: Lemma 7 with the IS form of L needs supp pi~ within supp pi; "
-                   "hand-made example where the upper bound fails")
+@pytest.mark.xfail(
+    strict=True,
+    reason="L7-1: Lemma 7 with the IS form of L needs supp pi~ within supp pi; "
+    "hand-made example where the upper bound fails",
+)
 def test_lemma7_importance_ratio_upper_bound_counterexample():
     """Lemma 7 as stated, IS-form ``L``, when ``pi~`` uses an action ``pi`` never takes (gamma = 1/2).
 
     At ``x = 0``: ``F^pi = 0``, ``F^{pi~} = 1/3``; ``d_0^pi = (1, 0)``, ``d_0^{pi~} = (2/3, 1/6)``, so
     ``D_TV = 1/4``; ``A_F^pi(0, .) = (0, 1/2)``, ``eps = 1/4``. The IS form over ``supp pi`` gives
     ``L = 0`` and the upper bound ``(0 + 2 * 1/4 * 1/4) / (1/2) = 1/4 < 1/3``: violated. The direct
-    form ``L = 1/4`` gives ``3/4 >= 1/3`` (holds; checked in ``test_lemma7_bounds``).
+    form ``L = 1/4`` gives ``3/4 >= 1/3`` (holds).
     """
     mdp, pi, pi_tilde = _support_counterexample()
     t = lemma7_terms(mdp, pi, pi_tilde)
-    check_lemma7("Lemma 7 (IS form of L, supp pi~ not in supp pi)", t, t["L_is"], np.ones(2, dtype=bool),
-                 roundoff_tol(0.5, 2))
+    check_lemma7(
+        "Lemma 7 (IS form of L, supp pi~ not in supp pi)",
+        t,
+        t["L_is"],
+        np.ones(2, dtype=bool),
+        roundoff_tol(0.5, 2),
+    )

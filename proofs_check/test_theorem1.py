@@ -261,14 +261,19 @@ def region_weights(mdp: FiniteMDP, pi_k: np.ndarray, P: np.ndarray | None = None
 
 
 @st.composite
-def mdp_and_policy(draw, max_states: int = 8, max_actions: int = 4, min_states: int = 2):
+def mdp_and_policy(draw, max_states: int = 8, max_actions: int = 4, min_states: int = 2,
+                   extra_safe_actions: bool = False):
     """A strategy model and a previous policy ``pi_k`` with a non-trivial feasible region.
 
     A local tweak of the shared strategies (which alone give ``X_init ∩ X^{pi_k} = ∅`` in about
     99% of draws, leaving Problem (7) trivial): ``pi_k`` is projected onto the safe actions of the
-    maximal feasible region ``M`` on all of ``M``, on a random part of it, or left as drawn;
+    maximal feasible region ``M`` on all of ``M`` (optionally mixed half-half with the uniform
+    policy on the safe actions, so that a trust-region step has room to move inside the region),
+    on a random part of it, or left as drawn;
     ``d_init`` is mostly redrawn so that its support meets ``M`` and its complement; and where
-    ``M = ∅`` (about 40% of the shared models) a safe state mostly gets an absorbing action.
+    ``M = ∅`` (about 40% of the shared models) a safe state mostly gets an absorbing action. With
+    ``extra_safe_actions`` some actions of states of ``M`` are redirected into ``M`` (``M`` does not
+    change), so that the region offers choices (the shared models mostly have one safe action).
     """
     mdp = draw(mdps(min_states=min_states, max_states=max_states, max_actions=max_actions, sparse=None))
     n_s, n_a = mdp.n_states, mdp.n_actions
@@ -283,6 +288,17 @@ def mdp_and_policy(draw, max_states: int = 8, max_actions: int = 4, min_states: 
         P[x, u, x] = 1.0
         mdp = FiniteMDP(P.copy(), mdp.r, mdp.c, mdp.d_init, mdp.gamma)
         m = ref_max_feasible_region(mdp, P)
+    if extra_safe_actions and m.any():
+        # Redirect some actions of states of M to a state of M: M is unchanged (its states only gain
+        # safe options), but the region gets actions to choose between.
+        m_states = np.flatnonzero(m).tolist()
+        for x in m_states:
+            if draw(st.booleans()):
+                u = draw(st.integers(0, n_a - 1))
+                P[x, u] = 0.0
+                P[x, u, draw(st.sampled_from(m_states))] = 1.0
+        mdp = FiniteMDP(P.copy(), mdp.r, mdp.c, mdp.d_init, mdp.gamma)
+        assert np.array_equal(ref_max_feasible_region(mdp, P), m)
     if m.any() and draw(st.sampled_from([True, True, True, False])):
         x_in = draw(st.sampled_from(np.flatnonzero(m).tolist()))
         others = [x for x in range(n_s) if x != x_in]
@@ -293,14 +309,17 @@ def mdp_and_policy(draw, max_states: int = 8, max_actions: int = 4, min_states: 
         d_init = np.zeros(n_s)
         d_init[support] = weights / weights.sum()
         mdp = FiniteMDP(mdp.P, mdp.r, mdp.c, d_init, mdp.gamma)
-    kind = draw(st.sampled_from(["safe on M", "safe on part of M", "as drawn"]))
+    kind = draw(st.sampled_from(["safe on M, full safe support", "safe on M", "safe on part of M",
+                                 "as drawn"]))
     if kind != "as drawn" and m.any():
         safe = ref_safe_actions(P, m)
-        part = m if kind == "safe on M" else m & np.array(draw(st.lists(st.booleans(), min_size=n_s,
-                                                                        max_size=n_s)))
+        part = m if kind.startswith("safe on M") else m & np.array(draw(st.lists(st.booleans(), min_size=n_s,
+                                                                                 max_size=n_s)))
         for x in np.flatnonzero(part):
             row = pi[x] * safe[x]
             pi[x] = row / row.sum() if row.sum() > 0 else safe[x] / safe[x].sum()
+            if kind == "safe on M, full safe support":
+                pi[x] = 0.5 * pi[x] + 0.5 * safe[x] / safe[x].sum()
     return mdp, pi
 
 

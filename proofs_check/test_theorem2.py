@@ -1,11 +1,11 @@
-"""Theorem 2 (Sec. 4.2, line 228; App. A.2, line 918): lower and upper bounds on the CDF of a new policy.
+"""Theorem 2 (Sec. 4.2, l. 228; App. A.2, l. 918): lower and upper bounds on the CDF of a new policy.
 
     For any policies pi~ and pi, and any state x, with
     A_F^pi(x, u) = E_{x' ~ P(.|x,u)}[c(x) + (1 - c(x)) gamma F^pi(x') - F^pi(x)],
     L^pi_{pi~}(x) = E_{x' ~ d_0^pi(.|x), u' ~ pi~(.|x')}[A_F^pi(x', u')],
     eps^pi_{pi~} = max_x |E_{u ~ pi~(.|x)}[A_F^pi(x, u)]|,
-    F^{pi~}(x) - F^pi(x) >= L(x) / (1 - gamma) - 2 gamma eps / (1 - gamma)^2 E_{x' ~ d_0^pi(.|x)}[D_TV(pi~ || pi)[x']],
-    F^{pi~}(x) - F^pi(x) <= L(x) / (1 - gamma) + 2 gamma eps / (1 - gamma)^2 E_{x' ~ d_0^pi(.|x)}[D_TV(pi~ || pi)[x']],
+    F^{pi~}(x) - F^pi(x) >= L(x)/(1-gamma) - 2 gamma eps/(1-gamma)^2 E_{x'~d_0^pi(.|x)}[D_TV(pi~||pi)[x']],
+    F^{pi~}(x) - F^pi(x) <= L(x)/(1-gamma) + 2 gamma eps/(1-gamma)^2 E_{x'~d_0^pi(.|x)}[D_TV(pi~||pi)[x']],
     and the bounds are tight (pi~ = pi: LHS and RHS identically zero).
 
 Checked at every state for near and far pairs with the statement's ``eps`` and ``d_0^pi``, and with
@@ -44,7 +44,7 @@ from proofs_check.test_definitions import (
 
 
 def theorem2_terms(mdp: FiniteMDP, pi: np.ndarray, pi_tilde: np.ndarray) -> dict[str, np.ndarray]:
-    """``F~ - F``, ``L / (1 - gamma)``, and ``2 gamma eps / (1 - gamma)^2 E[TV]`` under three distributions."""
+    """``F~ - F``, ``L / (1 - gamma)`` and ``2 gamma eps / (1 - gamma)^2 E[TV]`` under three distributions."""
     P, c, gamma = dense_model(mdp)
     F = ref_cdf(P, c, gamma, pi)
     a_bar = np.einsum("xu,xu->x", pi_tilde, ref_feasibility_advantage(P, c, gamma, F))
@@ -67,8 +67,11 @@ def test_theorem2_bounds(case):
     mdp, pair = case
     tol = roundoff_tol(mdp.gamma, mdp.n_states, power=3)
     t = theorem2_terms(mdp, pair.pi, pair.pi_tilde)
-    for key, claim in [("tv_term", "Theorem 2"), ("tv_term_tilde", "Theorem 2 (reading: TV under d_0 of pi~)"),
-                       ("tv_term_full", "Theorem 2 (reading: TV under full d of pi)")]:
+    for key, claim in [
+        ("tv_term", "Theorem 2"),
+        ("tv_term_tilde", "Theorem 2 (reading: TV under d_0 of pi~)"),
+        ("tv_term_full", "Theorem 2 (reading: TV under full d of pi)"),
+    ]:
         check_le(f"{claim} (lower bound)", t["first_order"] - t[key], t["diff"], tol)
         check_le(f"{claim} (upper bound)", t["diff"], t["first_order"] + t[key], tol)
 
@@ -100,5 +103,9 @@ def test_theorem2_tightness_for_vanishing_mixture_weight(seed):
         check_le("Theorem 2 (near pairs: |gap| <= TV term)", np.abs(gap), t["tv_term"], tol, f"e={e}")
         active = t["tv_term"] > 0
         ratios.append(np.where(active, gap / np.where(active, t["tv_term"], 1.0), 0.0))
-    check_close("Theorem 2 (near pairs: gap / TV term converges as e -> 0)", ratios[-1], ratios[-2],
-                RATIO_CONVERGENCE_TOL)
+    check_close(
+        "Theorem 2 (near pairs: gap / TV term converges as e -> 0)",
+        ratios[-1],
+        ratios[-2],
+        RATIO_CONVERGENCE_TOL,
+    )
