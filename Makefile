@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 test: $(STAMP)
-	$(PY) -m pytest tests proofs_check fpo_ref
+	$(PY) -m pytest tests proofs_check fpo_ref -m "not slow"
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -m slow tests proofs_check
@@ -24,15 +24,17 @@ test-slow: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
-# The main job: the deep FPO agent once it lands; until then the exact tabular demo.
+# The main job: FPO on SafetyHopperVelocity-v1 with the paper's Table 1 settings (10M steps).
+# Pass flags through ARGS, e.g. make train ARGS="--total-steps 200000 --algo ppo".
 train: $(STAMP)
-	$(PY) -m fpo_ref.tabular.demo
+	$(PY) -m fpo_ref.deep.train $(ARGS)
 
 demo: $(STAMP)
 	$(PY) -m fpo_ref.tabular.demo
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_tabular.py
+	$(PY) benchmarks/throughput.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis build *.egg-info
