@@ -42,7 +42,8 @@ def format_table(ledger: dict[str, dict]) -> str:
             verdict = f"FAILS in {st['violations']} of {st['cases']} cases"
         else:
             verdict = "holds"
-        rows.append(f"| {claim} | {st['cases']} | {worst} | {verdict} |")
+        label_md = claim.replace("|", "\\|")  # a bare | would split the Markdown cell
+        rows.append(f"| {label_md} | {st['cases']} | {worst} | {verdict} |")
     return "\n".join(rows)
 
 

@@ -32,7 +32,7 @@ from hypothesis import strategies as st
 
 from fpo_ref.tabular import solve_inside, solve_outside
 from proofs_check.ledger import check_close, check_le
-from proofs_check.test_theorem1 import (
+from proofs_check.reference_b import (
     LP_TOL,
     VI_TOL,
     mdp_and_policy,

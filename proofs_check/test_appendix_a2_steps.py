@@ -7,7 +7,7 @@ preserved in the OCR text; where the OCR lost the margin numbers (the second hal
 proof, Lemmas 5 and 6, Lemma 8's proof after l. 863) ``ocr N`` is line N of
 ``/work/shared/paper/feasible_policy_optimization.txt``. Steps that are false as printed
 are strict-xfail properties with the minimal counterexample Hypothesis found pinned by
-``@example``; FINDINGS_A.md describes each (ids L5-1, L6-1, L8-1).
+``@example``; ``docs/findings.md`` describes each (ids F-L5-1, F-L6-1, F-L8-1).
 
 Conventions. ``fpo_ref.tabular`` and the reference helpers use row vectors and row-stochastic
 matrices (``P_pi[x, x'] = P(x' | x)``). Lemma 8's proof uses column vectors and column-stochastic
@@ -16,7 +16,7 @@ that convention, literally, with ``P_col = P_pi.T``: the paper's operator norm `
 the maximum column sum (``numpy.linalg.norm(M, 1)``).
 
 Independent computations only: closed forms and augmented chains of
-``proofs_check.test_definitions``, path enumeration for short horizons, truncated series with the
+``proofs_check.reference_a``, path enumeration for short horizons, truncated series with the
 stated tail bounds, and sampled trajectories for per-trajectory facts.
 """
 
@@ -31,8 +31,7 @@ from hypothesis import example, given
 
 from fpo_ref.tabular import FiniteMDP, sample_trajectories
 from proofs_check.ledger import check_close, check_le
-from proofs_check.strategies import PolicyPair
-from proofs_check.test_definitions import (
+from proofs_check.reference_a import (
     dense_model,
     mdp_and_pair,
     mdp_and_policy,
@@ -47,6 +46,7 @@ from proofs_check.test_definitions import (
     ref_tv,
     roundoff_tol,
 )
+from proofs_check.strategies import PolicyPair
 
 #: Truncated series stop at ``H`` with ``gamma^H <= SERIES_TRUNCATION``; each check adds the bound
 #: on the omitted tail (``gamma^H * sup|summand| / (1 - gamma)``) to its tolerance.
@@ -278,7 +278,7 @@ def test_steps_of_lemmas_1_to_5(case):
 
 
 def _lemma5_counterexample() -> tuple[FiniteMDP, np.ndarray]:
-    """The minimal counterexample Hypothesis found for L5-1 (FINDINGS_A.md).
+    """The minimal counterexample Hypothesis found for F-L5-1 (docs/findings.md).
 
     Two states, two actions, state 0 violates (``c = (1, 0)``); every transition goes to state 0;
     ``gamma = 1/2``; ``pi`` uniform. At ``x = 0``, ``t = 1``: the printed sum is ``P_pi(0, 0) = 1``,
@@ -292,7 +292,8 @@ def _lemma5_counterexample() -> tuple[FiniteMDP, np.ndarray]:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="L5-1: Lemma 5's path expansion (ocr 631) omits x_0 in X_cstr; false from violating start states",
+    reason="F-L5-1: Lemma 5's path expansion (ocr 631) omits x_0 in X_cstr; "
+    "false from violating start states",
 )
 @example(case=_lemma5_counterexample())
 @given(mdp_and_policy())
@@ -583,7 +584,7 @@ def test_steps_of_lemmas_6_to_8_and_theorem_2(case):
 
 
 def _lemma6_counterexample() -> tuple[FiniteMDP, PolicyPair]:
-    """The minimal counterexample Hypothesis found for L6-1 (FINDINGS_A.md).
+    """The minimal counterexample Hypothesis found for F-L6-1 (docs/findings.md).
 
     Two states, two actions, state 1 violates; from state 0 action 0 stays and action 1 violates;
     state 1 returns to 0; ``gamma = 1/2``; ``pi`` uniform, ``pi~(.|0) = (1/3, 2/3)``.
@@ -599,7 +600,7 @@ def _lemma6_counterexample() -> tuple[FiniteMDP, PolicyPair]:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="L6-1: Lemma 6's proof (ocr 653) writes a conditional probability "
+    reason="F-L6-1: Lemma 6's proof (ocr 653) writes a conditional probability "
     "P~(x_t = x' | x, pi~, max c = 0); only the joint probability gives d_0",
 )
 @example(case=_lemma6_counterexample())
@@ -634,7 +635,7 @@ def test_lemma6_conditional_reading(case):
 
 
 def _lemma8_counterexample() -> tuple[FiniteMDP, PolicyPair]:
-    """The minimal counterexample Hypothesis found for L8-1 (FINDINGS_A.md): 8 states, 2 actions.
+    """The minimal counterexample Hypothesis found for F-L8-1 (docs/findings.md): 8 states, 2 actions.
 
     State 0 violates; every transition goes to state 0 except state 7's action 1, which goes to
     state 2; ``gamma = 1/2``; ``pi`` uniform; ``pi~`` differs at states 2 and 7 (``(1/3, 2/3)``).
@@ -651,7 +652,7 @@ def _lemma8_counterexample() -> tuple[FiniteMDP, PolicyPair]:
 
 
 def _lemma8_small_counterexample() -> tuple[FiniteMDP, PolicyPair]:
-    """A smaller L8-1 counterexample (by hand): 2 states, state 1 violates; from 0, action 0 stays and
+    """A smaller F-L8-1 counterexample (by hand): 2 states, state 1 violates; from 0, action 0 stays and
     action 1 violates; ``gamma = 1/2``; ``pi(.|0) = (1, 0)``, ``pi~(.|0) = (1/2, 1/2)``.
 
     ``d_0^pi(0|0) = 1``, ``d_0^{pi~}(0|0) = 2/3`` and TV is 1/2 at state 0 only, so the printed right
@@ -667,7 +668,7 @@ def _lemma8_small_counterexample() -> tuple[FiniteMDP, PolicyPair]:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="L8-1: the last equality of Lemma 8's Delta-chain (ocr 755) holds "
+    reason="F-L8-1: the last equality of Lemma 8's Delta-chain (ocr 755) holds "
     "with d_0^pi, not with the printed d_0^pi~",
 )
 @example(case=_lemma8_counterexample())
@@ -690,7 +691,7 @@ def test_lemma8_last_equality_as_printed(case):
     )
 
 
-@pytest.mark.xfail(strict=True, reason="L8-1: ocr 755 as printed, 2-state example")
+@pytest.mark.xfail(strict=True, reason="F-L8-1: ocr 755 as printed, 2-state example")
 def test_lemma8_last_equality_small_counterexample():
     """The 2-state counterexample to ocr 755 as printed (deterministic)."""
     test_lemma8_last_equality_as_printed.hypothesis.inner_test(_lemma8_small_counterexample())

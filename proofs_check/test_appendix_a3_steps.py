@@ -66,7 +66,7 @@ from hypothesis import example, given
 
 from fpo_ref.tabular import FiniteMDP, trust_region_step
 from proofs_check.ledger import check_close, check_le
-from proofs_check.test_theorem1 import (
+from proofs_check.reference_b import (
     EPS,
     mdp_and_policy,
     ref_advantage,
@@ -259,7 +259,7 @@ def _unit(i: int, n: int) -> list[float]:
     return [1.0 if j == i else 0.0 for j in range(n)]
 
 
-#: Pinned counterexamples (see the module docstring and FINDINGS_B.md for the numbers).
+#: Pinned counterexamples (see the module docstring and docs/findings.md for the numbers).
 #:
 #: EX_VALUE: state 0 safe (start), 1 violating and absorbing; at 0, u0 loops (r = 0) and u1 goes to
 #: the violation (r = 1); pi_k uniform; gamma = 1/2. Outside the region pi_{k+1} moves to u0 to
@@ -485,7 +485,7 @@ def check_eq23_eps_f(mdp: FiniteMDP, pi_k: np.ndarray) -> None:
 
 
 @pytest.mark.xfail(strict=True, reason="printed E_{d^{pi_k}}[1[F^{pi_k} > 0] A] >= 0 is false; the "
-                   "proof needs 1[F^{pi_k} <= 0] (see FINDINGS_B.md)")
+                   "proof needs 1[F^{pi_k} <= 0] (see docs/findings.md, F-A3-1)")
 @example(case=EX_VALUE)
 @given(case=cases)
 def test_a3_value_optimality_printed_indicator(case):
@@ -494,7 +494,7 @@ def test_a3_value_optimality_printed_indicator(case):
 
 
 @pytest.mark.xfail(strict=True, reason="starts outside X^{pi_k} visit X^{pi_k}: the indicator cannot "
-                   "move from the start state to the visited state (see FINDINGS_B.md)")
+                   "move from the start state to the visited state (see docs/findings.md, F-A3-2)")
 @example(case=EX_OUTSIDE_START)
 @given(case=cases)
 def test_a3_tv_rewrite_inside_equality(case):
@@ -503,7 +503,7 @@ def test_a3_tv_rewrite_inside_equality(case):
 
 
 @pytest.mark.xfail(strict=True, reason="the (12b) step drops the TV of in-region states visited from "
-                   "outside starts (see FINDINGS_B.md)")
+                   "outside starts (see docs/findings.md, F-A3-2)")
 @example(case=EX_OUTSIDE_START)
 @given(case=cases)
 def test_a3_tv_rewrite_outside_as_printed(case):
@@ -512,7 +512,7 @@ def test_a3_tv_rewrite_outside_as_printed(case):
 
 
 @pytest.mark.xfail(strict=True, reason="the (13) step adds the weight of in-region states visited from "
-                   "outside starts to a term that is subtracted from (see FINDINGS_B.md)")
+                   "outside starts to a term that is subtracted from (see docs/findings.md, F-A3-3)")
 @example(case=EX_VIOLATING_START)
 @given(case=cases)
 def test_a3_advantage_rewrite_13(case):
@@ -520,7 +520,7 @@ def test_a3_advantage_rewrite_13(case):
     check_advantage_rewrite_13(*case)
 
 
-@pytest.mark.xfail(strict=True, reason="consequence of the A-term rewrite (see FINDINGS_B.md)")
+@pytest.mark.xfail(strict=True, reason="consequence of the A-term rewrite (see docs/findings.md, F-A3-3)")
 @example(case=EX_VIOLATING_START)
 @given(case=cases)
 def test_a3_chain_13_first_line_printed_eps(case):
@@ -529,7 +529,7 @@ def test_a3_chain_13_first_line_printed_eps(case):
 
 
 @pytest.mark.xfail(strict=True, reason="consequence of the A-term rewrite and of eps_F in (23) "
-                   "(see FINDINGS_B.md)")
+                   "(see docs/findings.md, F-A3-3, F-A3-4)")
 @example(case=EX_SHIFT)
 @given(case=cases)
 def test_a3_chain_13_first_line_printed_eps_f(case):
@@ -538,7 +538,7 @@ def test_a3_chain_13_first_line_printed_eps_f(case):
 
 
 @pytest.mark.xfail(strict=True, reason="CPO's Corollary 1 needs eps = max|E A|, not eps_F "
-                   "(see FINDINGS_B.md)")
+                   "(see docs/findings.md, F-A3-4)")
 @example(case=EX_SHIFT)
 @given(case=cases)
 def test_a3_eq23_with_eps_f(case):
@@ -578,7 +578,7 @@ def check_implication_other_solution(mdp: FiniteMDP, pi_k: np.ndarray) -> None:
 
 
 @pytest.mark.xfail(strict=True, reason="(11) does not constrain pi_{k+1} at unvisited states of "
-                   "X^{pi_k} (see FINDINGS_B.md)")
+                   "X^{pi_k} (see docs/findings.md, F-A3-5)")
 @example(case=EX_UNVISITED)
 @given(case=cases)
 def test_a3_implication_antecedent_other_solution(case):

@@ -26,7 +26,7 @@ from hypothesis import given
 
 from fpo_ref.tabular import region_wise_step
 from proofs_check.ledger import check_close, check_le
-from proofs_check.test_theorem1 import (
+from proofs_check.reference_b import (
     LP_TOL,
     VI_TOL,
     mdp_and_policy,

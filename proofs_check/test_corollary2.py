@@ -11,7 +11,7 @@ With ``pi_{k+1}`` the solution of (11) for step size ``delta``, ``R = X^{pi_k}``
 * (13)  ``E_{d_init}[1_R (V^{pi_{k+1}} - V^{pi_k})] >= -sqrt(delta) gamma eps / (1 - gamma)^2``.
 
 The proof of (13) ends with ``eps_F`` where the statement has ``eps``; both readings are tested.
-The printed proof has false intermediate steps (``test_appendix_a3_steps.py``, FINDINGS_B.md), so
+The printed proof has false intermediate steps (``test_appendix_a3_steps.py``, docs/findings.md), so
 the three inequalities are tested here on their own, and so are the pointwise facts that make
 them hold for an exact optimum of (11) (labelled "beyond the paper"): at every visited state the
 KL term forces ``supp pi_{k+1} ⊆ supp pi_k``, so ``pi_{k+1}`` never reaches a state ``pi_k`` does not
@@ -22,7 +22,7 @@ region and ``E_{pi_{k+1}} A_F^{pi_k} <= 0`` on the visited prefix outside it. He
 ``V^{pi_{k+1}} >= V^{pi_k}`` on ``X_init ∩ X^{pi_k}``: (12a), (12b) and (13) hold with left-hand
 sides ``= 0``, ``<= 0`` and ``>= 0``.
 
-Quantities are evaluated exactly (dense solves, ``test_theorem1.ref_*``) at the policy returned by
+Quantities are evaluated exactly (dense solves, ``reference_b.ref_*``) at the policy returned by
 :func:`fpo_ref.tabular.trust_region_step` (Clarabel, default tolerances 1e-8). Tolerances: the
 returned policy may exceed a KL budget by up to ``CLARABEL_TOL`` (which moves ``sqrt(delta/4)`` by
 at most ``sqrt(delta/4 + CLARABEL_TOL/2) - sqrt(delta/4)``) and is optimal to ``CLARABEL_TOL``
@@ -37,6 +37,7 @@ import numpy as np
 from hypothesis import example, given
 
 from proofs_check.ledger import check_le
+from proofs_check.reference_b import ref_P, ref_reach, roundoff_tol
 from proofs_check.test_appendix_a3_steps import (
     CLARABEL_TOL,
     EX_OUTSIDE_START,
@@ -47,7 +48,6 @@ from proofs_check.test_appendix_a3_steps import (
     cvx_tol,
     solved_steps,
 )
-from proofs_check.test_theorem1 import ref_P, ref_reach, roundoff_tol
 
 
 @example(case=EX_VALUE)

@@ -49,8 +49,7 @@ from fpo_ref.tabular import (
     solve_outside,
 )
 from proofs_check.ledger import check_close, check_le
-from proofs_check.test_appendix_a1_steps import eq19_policy
-from proofs_check.test_theorem1 import (
+from proofs_check.reference_b import (
     LP_TOL,
     VI_TOL,
     mdp_and_policy,
@@ -65,6 +64,7 @@ from proofs_check.test_theorem1 import (
     ref_value,
     roundoff_tol,
 )
+from proofs_check.test_appendix_a1_steps import eq19_policy
 
 #: Value comparisons between two policies that each come from an LP (see LP_TOL) or VI.
 VALUE_TOL = LP_TOL + 2 * VI_TOL
@@ -213,7 +213,7 @@ def test_fpi(case):
 
 
 @pytest.mark.xfail(strict=True, reason="an optimal pi_out may leave X^{pi_k} at states X_init never "
-                   "reaches (see FINDINGS_B.md)")
+                   "reaches (see docs/findings.md, F-FPI-1)")
 @example(case=EX_UNREACHED)
 @given(case=mdp_and_policy())
 def test_fpi_strong_expansion_other_optimal_solution(case):
@@ -231,7 +231,7 @@ def test_fpi_strong_expansion_other_optimal_solution(case):
 
 
 @pytest.mark.xfail(strict=True, reason="on states of X^{pi_k} reached only from outside starts "
-                   "pi_{k+1} = pi_out ignores reward (see FINDINGS_B.md)")
+                   "pi_{k+1} = pi_out ignores reward (see docs/findings.md, F-FPI-1)")
 @example(case=EX_OUTSIDE_ONLY)
 @given(case=mdp_and_policy())
 def test_fpi_strong_value_improvement(case):
@@ -249,7 +249,7 @@ def test_fpi_strong_value_improvement(case):
 
 
 @pytest.mark.xfail(strict=True, reason="the package's pi_out breaks ties among CDF-optimal actions "
-                   "without regard for reward (see FINDINGS_B.md)")
+                   "without regard for reward (see docs/findings.md, F-FPI-1)")
 @example(case=EX_PACKAGE_STEP)
 @given(case=mdp_and_policy())
 def test_fpi_strong_value_improvement_package_step(case):
@@ -265,7 +265,7 @@ def test_fpi_strong_value_improvement_package_step(case):
 
 
 @pytest.mark.xfail(strict=True, reason="FPI stops once pi_k solves its own (10); unreached states keep "
-                   "pi_0 (see FINDINGS_B.md)")
+                   "pi_0 (see docs/findings.md, F-FPI-2)")
 @example(case=EX_UNREACHED_UNSAFE)
 @given(case=mdp_and_policy())
 def test_fpi_strong_convergence_region(case):
@@ -279,7 +279,7 @@ def test_fpi_strong_convergence_region(case):
 
 
 @pytest.mark.xfail(strict=True, reason="FPI stops once pi_k solves its own (10); states X_init does not "
-                   "reach keep pi_0 (see FINDINGS_B.md)")
+                   "reach keep pi_0 (see docs/findings.md, F-FPI-2)")
 @example(case=EX_UNREACHED_UNSAFE)
 @given(case=mdp_and_policy())
 def test_fpi_strong_convergence_value(case):

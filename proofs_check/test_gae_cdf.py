@@ -50,8 +50,7 @@ from hypothesis import strategies as st
 from fpo_ref.core import cdf_gae
 from fpo_ref.tabular import FiniteMDP, sample_trajectories
 from proofs_check.ledger import check_close, check_le
-from proofs_check.strategies import GAMMAS
-from proofs_check.test_definitions import (
+from proofs_check.reference_a import (
     EPS64,
     MC_SIGMAS,
     dense_model,
@@ -62,6 +61,7 @@ from proofs_check.test_definitions import (
     ref_killed_matrix,
     roundoff_tol,
 )
+from proofs_check.strategies import GAMMAS
 
 
 #: Round-off of a length-T scan: each output is a sum of at most T products of at most T factors

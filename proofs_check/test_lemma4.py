@@ -12,7 +12,7 @@ from hypothesis import given
 
 from fpo_ref.tabular import absorbing_mdp, feasibility_advantage
 from proofs_check.ledger import check_close
-from proofs_check.test_definitions import (
+from proofs_check.reference_a import (
     dense_model,
     mdp_and_policy,
     ref_absorbing_P,

@@ -18,7 +18,7 @@ are checked with that. ``test_lemma7_importance_ratio_form_for_all_pairs`` (stri
 that the usual numerical convention ``0 * (pi~ / 0) := 0`` (sum over ``supp pi`` only) breaks
 either bound.
 
-Independent computation: ``d_0`` by the augmented chain of ``proofs_check.test_definitions``, ``F``
+Independent computation: ``d_0`` by the augmented chain of ``proofs_check.reference_a``, ``F``
 and ``A_F`` by its closed forms.
 """
 
@@ -31,8 +31,7 @@ from hypothesis import strategies as st
 
 from fpo_ref.tabular import FiniteMDP
 from proofs_check.ledger import check_close, check_le
-from proofs_check.strategies import PolicyPair
-from proofs_check.test_definitions import (
+from proofs_check.reference_a import (
     dense_model,
     mdp_and_pair,
     ref_cdf,
@@ -40,6 +39,7 @@ from proofs_check.test_definitions import (
     ref_split_distributions,
     roundoff_tol,
 )
+from proofs_check.strategies import PolicyPair
 
 
 def lemma7_terms(mdp: FiniteMDP, pi: np.ndarray, pi_tilde: np.ndarray) -> dict[str, np.ndarray]:
@@ -95,7 +95,7 @@ def test_lemma7_bounds(case, swap):
 
 
 def _hypothesis_counterexample() -> tuple[FiniteMDP, PolicyPair]:
-    """The minimal counterexample Hypothesis found (FINDINGS_A.md, L7-1): the lower bound fails.
+    """The minimal counterexample Hypothesis found (docs/findings.md, F-L7-1): the lower bound fails.
 
     Two states, four actions, state 0 violates; from state 1 actions 0-2 lead to the violation and
     action 3 stays; ``gamma = 1/2``; ``pi`` takes action 0, ``pi~`` is uniform.
@@ -110,7 +110,7 @@ def _hypothesis_counterexample() -> tuple[FiniteMDP, PolicyPair]:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="L7-1: Lemma 7 with the IS form of L needs supp pi~ within supp pi; "
+    reason="F-L7-1: Lemma 7 with the IS form of L needs supp pi~ within supp pi; "
     "with 0 * (pi~/0) := 0 either bound can fail",
 )
 @example(case=_hypothesis_counterexample())
@@ -143,7 +143,7 @@ def _support_counterexample() -> tuple[FiniteMDP, np.ndarray, np.ndarray]:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="L7-1: Lemma 7 with the IS form of L needs supp pi~ within supp pi; "
+    reason="F-L7-1: Lemma 7 with the IS form of L needs supp pi~ within supp pi; "
     "hand-made example where the upper bound fails",
 )
 def test_lemma7_importance_ratio_upper_bound_counterexample():

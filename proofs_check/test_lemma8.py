@@ -14,7 +14,7 @@ OCR rendering ``\\tilde{d}_0^{\\tilde{\\pi}}`` could also be a misread ``\\tilde
 over ``d`` marks the absorbing MDP); the step check in ``test_appendix_a2_steps.py`` shows that the
 displayed *equality* only holds with ``d_0^pi``.
 
-Independent computation: ``d_0`` by the augmented chain of ``proofs_check.test_definitions``,
+Independent computation: ``d_0`` by the augmented chain of ``proofs_check.reference_a``,
 ``d^pi`` by ``(1 - gamma)(I - gamma P_pi)^{-1}``.
 """
 
@@ -23,7 +23,7 @@ from __future__ import annotations
 from hypothesis import given
 
 from proofs_check.ledger import check_le
-from proofs_check.test_definitions import (
+from proofs_check.reference_a import (
     dense_model,
     mdp_and_pair,
     ref_split_distributions,

@@ -17,10 +17,10 @@ Tightness. ``pi~ = pi`` must give zero on both sides. For near pairs ``pi~ = (1 
 the gap ``F~ - F - L / (1 - gamma)`` and the TV term ``T = 2 gamma eps E[TV] / (1 - gamma)^2`` are
 both ``O(e^2)``; ``test_theorem2_tightness_for_vanishing_mixture_weight`` checks the bounds and
 that the ratio ``gap / T`` (in [-1, 1] by the theorem; the slack of the upper bound is
-``T (1 - ratio)``) converges as ``e -> 0``. The limits observed are reported in FINDINGS_A.md.
+``T (1 - ratio)``) converges as ``e -> 0``. The limits observed are reported in docs/findings.md (F-T2-1).
 
 Independent computation: ``d_0`` by the augmented chain, ``F`` and ``A_F`` by the closed forms of
-``proofs_check.test_definitions``.
+``proofs_check.reference_a``.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from hypothesis import given
 
 from fpo_ref.tabular import FiniteMDP, random_mdp, random_policy
 from proofs_check.ledger import check_close, check_le
-from proofs_check.test_definitions import (
+from proofs_check.reference_a import (
     dense_model,
     mdp_and_pair,
     ref_cdf,
