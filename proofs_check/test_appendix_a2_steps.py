@@ -5,7 +5,7 @@ checked in ``test_lemma1.py`` ... ``test_lemma8.py`` and ``test_theorem2.py``). 
 ``"A.2 Lemma k step: ..."`` and cite the display: ``l. N`` is the paper's margin line number as
 preserved in the OCR text; where the OCR lost the margin numbers (the second half of Lemma 4's
 proof, Lemmas 5 and 6, Lemma 8's proof after l. 863) ``ocr N`` is line N of
-``/work/shared/paper/feasible_policy_optimization.txt``. Steps that are false as printed
+the OCR text of the paper. Steps that are false as printed
 are strict-xfail properties with the minimal counterexample Hypothesis found pinned by
 ``@example``; ``docs/findings.md`` describes each (ids F-L5-1, F-L6-1, F-L8-1).
 

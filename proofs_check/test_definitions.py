@@ -1,7 +1,7 @@
 """Definitions 1-4 of Sec. 3.2 (reachable set, feasible region, feasibility function, CDF).
 
 Claims checked (``l. N``: the paper's margin line numbers, as preserved in the OCR text
-``/work/shared/paper/feasible_policy_optimization.txt``; ``ocr N``: line N of that file where the
+the OCR text of the paper; ``ocr N``: line N of that file where the
 margin numbers were lost):
 
 * Definition 1 (l. 126): ``R^pi(x) = {x' : exists t >= 0, P(x_t = x' | x, pi) > 0}`` and, for a

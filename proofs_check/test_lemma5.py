@@ -1,6 +1,6 @@
 """Lemma 5 (App. A.2, ocr 625): prefix state distribution equivalence, ``d~_0^pi(x'|x) = d_0^pi(x'|x)``.
 
-(``ocr N`` is line N of ``/work/shared/paper/feasible_policy_optimization.txt``; the OCR lost the
+(``ocr N`` is line N of the OCR text of the paper; the OCR lost the
 paper's margin line numbers here.)
 
 For every policy and every pair of states. Independent computation: ``d_0`` by its definition

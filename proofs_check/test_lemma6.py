@@ -1,6 +1,6 @@
 """Lemma 6 (App. A.2, ocr 643): the CDF difference as an expectation under the new prefix distribution.
 
-(``ocr N`` is line N of ``/work/shared/paper/feasible_policy_optimization.txt``; the OCR lost the
+(``ocr N`` is line N of the OCR text of the paper; the OCR lost the
 paper's margin line numbers here.)
 
     For any policies pi~ and pi, and state x,
