@@ -31,6 +31,8 @@ possible). The reported optima are always those of the paper's problems with ``d
 
 from __future__ import annotations
 
+import os
+import sys
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -205,6 +207,31 @@ def _solve_occupancy_lp(
     return q, opt, "policy-iteration+certificate", status
 
 
+_HIGHS_STARTED = False
+
+
+def _new_highs() -> highspy.Highs:
+    """A silent HiGHS instance. The first one in a process prints a banner on the C-level stdout
+    before any option can be set; it is sent to /dev/null so that it does not break the tables
+    that the demo and benchmarks print."""
+    global _HIGHS_STARTED
+    if _HIGHS_STARTED:
+        h = highspy.Highs()
+    else:
+        sys.stdout.flush()
+        saved, devnull = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 1)
+        try:
+            h = highspy.Highs()
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+            os.close(devnull)
+        _HIGHS_STARTED = True
+    h.setOptionValue("output_flag", False)
+    return h
+
+
 def _solve_with_highs(
     mdp: FiniteMDP,
     weights: np.ndarray,
@@ -227,8 +254,7 @@ def _solve_with_highs(
     """
     A = sp.csc_matrix(_flow_matrix(mdp, keep_rows))
     n_cols, n_rows = cost.size, A.shape[0]
-    h = highspy.Highs()
-    h.setOptionValue("output_flag", False)
+    h = _new_highs()
     h.setOptionValue("simplex_strategy", 4)  # primal simplex
     h.setOptionValue("primal_feasibility_tolerance", LP_TOL)
     h.setOptionValue("dual_feasibility_tolerance", LP_TOL)
