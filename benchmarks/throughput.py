@@ -42,24 +42,37 @@ def main() -> None:
     p.add_argument("--env", default="SafetyHopperVelocity-v1")
     p.add_argument("--algo", default="fpo")
     p.add_argument("--epochs", type=int, default=2)
+    p.add_argument("--update-iters", type=int, default=None, help="override Table 1 / OmniSafe's 40 passes")
+    p.add_argument("--torch-threads", type=int, default=1)
     args = p.parse_args()
-    torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as tmp:
-        base = resolve(Config(run=RunConfig(env=args.env, algo=args.algo, run_dir=tmp, progress=False)))
+        base = resolve(Config(run=RunConfig(env=args.env, algo=args.algo, run_dir=tmp, progress=False,
+                                            torch_threads=args.torch_threads)))
         cfg = dataclasses.replace(base, run=dataclasses.replace(
             base.run, total_steps=args.epochs * base.run.steps_per_epoch))
+        if args.update_iters is not None:
+            cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, update_iters=args.update_iters))
         steps = cfg.run.total_steps
         raw = raw_rate(args.env, cfg.run.num_envs, steps)
         t0 = time.perf_counter()
         train(cfg)
         trained = steps / (time.perf_counter() - t0)
-    print(f"machine: {platform.machine()}, torch {torch.__version__}, numpy {np.__version__}, 1 torch thread")
+        # Steady state: the per-epoch rates that progress.csv records (rollout + update + logging +
+        # checkpoint), without the one-time start-up (imports, environment construction).
+        import csv
+
+        with open(f"{tmp}/progress.csv", newline="") as fh:
+            steady = float(np.mean([float(r["sps"]) for r in csv.DictReader(fh)]))
+    print(f"machine: {platform.machine()}, torch {torch.__version__}, numpy {np.__version__}, "
+          f"{args.torch_threads} torch thread(s)")
     print(f"task {args.env}, algo {args.algo}, {cfg.run.num_envs} envs, {steps} steps "
           f"({args.epochs} epochs of {cfg.run.steps_per_epoch}), batch {cfg.ppo.batch_size}, "
           f"{cfg.ppo.update_iters} update iterations (KL early stop at {cfg.ppo.target_kl})")
     print(f"raw vector-env stepping : {raw:8.0f} steps/s")
-    print(f"training ({args.algo:>7})       : {trained:8.0f} steps/s")
-    print(f"ratio                   : {trained / raw:8.1%}  (target >= 60%)")
+    print(f"training ({args.algo:>7})       : {trained:8.0f} steps/s including start-up, "
+          f"{steady:8.0f} steps/s per epoch")
+    print(f"ratio                   : {trained / raw:8.1%} including start-up, {steady / raw:.1%} per epoch "
+          f"(target >= 60%)")
 
 
 if __name__ == "__main__":
