@@ -175,7 +175,7 @@ class Agent(nn.Module):
                 loss_pi.backward()
                 nn.utils.clip_grad_norm_(self.actor.parameters(), ppo.max_grad_norm)
                 self.opt_actor.step()
-                if self.algo == "fpo":  # Eq. (14), with the importance ratio of this minibatch
+                if self.algo == "fpo" and fpo.beta_update == "minibatch":  # Eq. (14), this minibatch's ratio
                     self.beta = core.beta_step(self.beta, a.f[idx], a.adv_f[idx],
                                                ratio.detach().double().numpy(), ppo.cost_gamma,
                                                fpo.eps, fpo.beta_lr)
@@ -188,6 +188,11 @@ class Agent(nn.Module):
                 kl = float(torch.distributions.kl_divergence(old_dist, new_dist).sum(-1).mean())
             if kl > ppo.target_kl:
                 break
+        if self.algo == "fpo" and fpo.beta_update == "epoch":  # one Eq. (14) step on the whole batch
+            with torch.no_grad():
+                ratio_all = torch.exp(self.actor.log_prob(obs, act) - logp_old)
+            self.beta = core.beta_step(self.beta, a.f, a.adv_f, ratio_all.double().numpy(), ppo.cost_gamma,
+                                       fpo.eps, fpo.beta_lr)
         out = {k: v / max(steps, 1) for k, v in sums.items()}
         returns = a.v + a.adv_r
         var = np.var(returns)

@@ -109,6 +109,8 @@ class FPOConfig:
     feasibility: str = _f("cdf", "feasibility function: cdf (Definition 4) or cvf (a discounted cost "
                           "value function; the Sec. 4.2 comparison)")
     clip_f_target: bool = _f(True, "clip the CDF regression target to [0, 1] (Sec. 4.2)")
+    beta_update: str = _f("minibatch", "when to apply Eq. (14): after every policy minibatch (minibatch, as "
+                          "Algorithm 1 places it) or once per epoch over the whole batch (epoch)")
 
 
 @dataclass(frozen=True)
@@ -258,6 +260,8 @@ def resolve(cfg: Config) -> Config:
         raise ConfigError(f"--beta-init must be positive (beta > 0, Sec. 4.4), got {fpo.beta_init!r}")
     if fpo.beta_lr < 0:
         raise ConfigError(f"--beta-lr must be non-negative, got {fpo.beta_lr!r}")
+    if fpo.beta_update not in ("minibatch", "epoch"):
+        raise ConfigError(f"--beta-update must be minibatch or epoch, got {fpo.beta_update!r}")
     if fpo.feasibility not in ("cdf", "cvf"):
         raise ConfigError(f"--feasibility must be cdf or cvf, got {fpo.feasibility!r}")
     return Config(run=run, ppo=ppo, lagrange=lag, fpo=fpo)

@@ -74,6 +74,7 @@ def test_every_config_field_has_a_flag_with_help(capsys):
         (["--total-steps", "0"], "--total-steps must be positive"),
         (["--feasibility", "hj"], "--feasibility must be cdf or cvf"),
         (["--beta-init", "0"], "--beta-init must be positive"),
+        (["--beta-update", "sometimes"], "--beta-update must be minibatch or epoch"),
     ],
 )
 def test_bad_configuration_is_a_message_not_a_traceback(argv, message, capsys):
@@ -113,6 +114,20 @@ def test_smoke_run_writes_the_run_folder(algo, tmp_path):
 def _short_args(run_dir, total: int) -> list[str]:
     return ["--num-envs", "2", "--steps-per-epoch", "200", "--total-steps", str(total),
             "--batch-size", "100", "--update-iters", "1", "--progress", "false", "--run-dir", str(run_dir)]
+
+
+def test_beta_step_once_per_epoch_equals_eq14_on_the_whole_batch(tmp_path, monkeypatch):
+    """With --beta-update epoch, Eq. (14) is applied once per epoch to all samples of the epoch."""
+    calls = []
+    real = core.beta_step
+
+    def spy(beta, f, adv_f, ratio, gamma, eps, lr):
+        calls.append(np.asarray(f).size)
+        return real(beta, f, adv_f, ratio, gamma, eps, lr)
+
+    monkeypatch.setattr(core, "beta_step", spy)
+    assert main([*TINY, "--beta-update", "epoch", "--run-dir", str(tmp_path / "b")]) == 0
+    assert calls == [200, 200, 200]  # one call per epoch, over its 2 x 100 samples
 
 
 def test_a_shortened_last_epoch_and_steps_below_one_epoch(tmp_path):
