@@ -8,7 +8,8 @@ and the scalar they adapt (Sec. 4.4, Algorithm 1):
   stepped by Adam on ``-λ (J_c - limit)`` once per epoch (OmniSafe's PPO-Lag);
 * ``fpo``: ``Ā = α A - (1 - α) A_F`` with ``α = (1 - F_phi/ε)^β`` inside ``{F_phi <= ε}`` and
   ``α = 0`` outside (sign-corrected, see docs/findings.md), the feasibility critic trained by
-  Eq. (16), and ``β`` stepped by Eq. (14) after every policy minibatch.
+  Eq. (16), and ``β`` stepped by Eq. (14) once per epoch (``--beta-update epoch``, the default) or
+  after every policy minibatch (``--beta-update minibatch``).
 
 Every formula is a call into :mod:`fpo_ref.core`; the advantages are computed in float64 numpy.
 """

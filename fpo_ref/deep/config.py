@@ -109,8 +109,9 @@ class FPOConfig:
     feasibility: str = _f("cdf", "feasibility function: cdf (Definition 4) or cvf (a discounted cost "
                           "value function; the Sec. 4.2 comparison)")
     clip_f_target: bool = _f(True, "clip the CDF regression target to [0, 1] (Sec. 4.2)")
-    beta_update: str = _f("minibatch", "when to apply Eq. (14): after every policy minibatch (minibatch, as "
-                          "Algorithm 1 places it) or once per epoch over the whole batch (epoch)")
+    beta_update: str = _f("epoch", "when to apply Eq. (14): once per epoch over the whole batch (epoch) or "
+                          "after every policy minibatch (minibatch, the literal reading of Algorithm 1, "
+                          "which drives beta up 200x faster; docs/findings.md F-I-10)")
 
 
 @dataclass(frozen=True)

@@ -46,6 +46,7 @@ def test_table1_defaults_are_resolved_per_task():
     assert (hop.ppo.gamma, hop.ppo.cost_gamma, hop.ppo.lam, hop.ppo.clip) == (0.99, 0.95, 0.95, 0.2)
     assert (hop.ppo.target_kl, hop.ppo.max_grad_norm, hop.ppo.critic_norm_coef) == (0.02, 40.0, 0.001)
     assert (hop.fpo.eps, hop.fpo.beta_init, hop.fpo.beta_lr) == (0.1, 0.001, 0.035)
+    assert hop.fpo.beta_update == "epoch"  # docs/algorithm.md, findings F-I-10
     lag = hop.lagrange
     assert (lag.lagrange_init, lag.lagrange_lr, lag.cost_limit) == (0.001, 0.035, 0)
     swim = resolve(Config(run=RunConfig(env="SafetySwimmerVelocity-v1")))
