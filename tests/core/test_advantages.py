@@ -19,6 +19,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from fpo_ref.core import cdf_gae, cdf_gae_reference, gae, gae_reference
+from tests.core._backends import BACKENDS, FLOAT_DTYPES, as_backend, assert_like, mask_as_backend, to_float64
 
 T_MAX = 40  # longest rollout drawn; the tolerances below scale with it.
 # float64: unit round-off u = 2⁻⁵³ ≈ 1.1e-16. An advantage is a sum of at most T_MAX terms of
@@ -30,34 +31,17 @@ F64_ATOL = 1e-11
 F32_ATOL = 2e-4
 ATOL = {"float32": F32_ATOL, "float64": F64_ATOL}
 
-BACKENDS = ("numpy", "torch")
-FLOAT_DTYPES = ("float32", "float64")
 
 
 # ----------------------------------------------------------------------------- helpers
 
 
-def as_backend(x: np.ndarray, backend: str, dtype: str):
-    x = np.asarray(x).astype(dtype)
-    return x if backend == "numpy" else torch.tensor(x, dtype=getattr(torch, dtype))
 
 
-def mask_as_backend(x: np.ndarray, backend: str, kind: str = "bool"):
-    x = np.asarray(x).astype(kind)
-    return x if backend == "numpy" else torch.tensor(x)
 
 
-def to_float64(y) -> np.ndarray:
-    if isinstance(y, torch.Tensor):
-        y = y.detach().cpu().numpy()
-    return np.asarray(y, dtype=np.float64)
 
 
-def assert_like(out, like) -> None:
-    """The result has the type, dtype and shape of ``like``."""
-    assert type(out) is type(like)
-    assert out.dtype == like.dtype
-    assert tuple(out.shape) == tuple(like.shape)
 
 
 def random_rollout(seed: int, n_steps: int, n_envs: int, p_c: float = 0.2, p_term: float = 0.1,

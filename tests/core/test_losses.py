@@ -15,6 +15,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from fpo_ref.core import clipped_policy_loss, feasibility_loss, lagrangian_advantage, value_loss
+from tests.core._backends import BACKENDS, FLOAT_DTYPES, as_backend, to_float64
 
 # float64: a mean of N ≤ 64 terms of magnitude ≤ 10 has round-off ≲ N · 10 · 2⁻⁵³ ≈ 7e-14 in
 # absolute terms; numpy and torch sum pairwise, so far less. 1e-12 leaves margin.
@@ -22,22 +23,11 @@ F64_ATOL = 1e-12
 # float32: the same bound with u = 2⁻²⁴ ≈ 6e-8 gives ≈ 4e-5; the check sees the rounded inputs.
 F32_ATOL = 1e-4
 ATOL = {"float32": F32_ATOL, "float64": F64_ATOL}
-BACKENDS = ("numpy", "torch")
-FLOAT_DTYPES = ("float32", "float64")
 XI = 0.2  # Table 1, IS ratio clip
 
 
-def as_backend(x, backend: str, dtype: str, requires_grad: bool = False):
-    x = np.asarray(x).astype(dtype)
-    if backend == "numpy":
-        return x
-    return torch.tensor(x, dtype=getattr(torch, dtype), requires_grad=requires_grad)
 
 
-def to_float64(y) -> np.ndarray:
-    if isinstance(y, torch.Tensor):
-        y = y.detach().cpu().numpy()
-    return np.asarray(y, dtype=np.float64)
 
 
 def squared_error_by_hand(pred, old, adv, clip_target=False) -> float:

@@ -19,6 +19,7 @@ from fpo_ref.core import (
     region_weight,
     region_wise_advantage,
 )
+from tests.core._backends import BACKENDS, FLOAT_DTYPES, as_backend, assert_like, to_float64
 
 # float64: α is one clip, one division and one power of numbers in [0, 1] (a few ulps), Ā two more
 # products: a few · 2⁻⁵³ · |A|; 1e-13 with |A| ≤ 10 leaves margin.
@@ -26,25 +27,12 @@ F64_ATOL = 1e-13
 # float32: the same with u = 2⁻²⁴, where pow is accurate to a few ulps: ≈ 10 · 6e-8 · 10; 1e-4.
 F32_ATOL = 1e-4
 ATOL = {"float32": F32_ATOL, "float64": F64_ATOL}
-BACKENDS = ("numpy", "torch")
-FLOAT_DTYPES = ("float32", "float64")
 
 
-def as_backend(x, backend: str, dtype: str):
-    x = np.asarray(x).astype(dtype)
-    return x if backend == "numpy" else torch.tensor(x, dtype=getattr(torch, dtype))
 
 
-def to_float64(y) -> np.ndarray:
-    if isinstance(y, torch.Tensor):
-        y = y.detach().cpu().numpy()
-    return np.asarray(y, dtype=np.float64)
 
 
-def assert_like(out, like) -> None:
-    assert type(out) is type(like)
-    assert out.dtype == like.dtype
-    assert tuple(out.shape) == tuple(like.shape)
 
 
 def alpha_by_hand(f: float, eps: float, beta: float) -> float:

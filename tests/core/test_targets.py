@@ -16,6 +16,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from fpo_ref.core import cdf_target, cdf_td_error
+from tests.core._backends import BACKENDS, FLOAT_DTYPES, as_backend, assert_like, to_float64
 
 # float64: a target is 3 flops on values in [0, 1] (an expectation over at most S_MAX = 8
 # successors adds ≲ 2·8 more), so round-off is below ~20 · 2⁻⁵³ ≈ 2e-15; 1e-13 leaves margin.
@@ -23,25 +24,12 @@ F64_ATOL = 1e-13
 # float32: the same count with u = 2⁻²⁴ gives ≈ 1.2e-6; the float64 check sees the rounded inputs.
 F32_ATOL = 1e-5
 ATOL = {"float32": F32_ATOL, "float64": F64_ATOL}
-BACKENDS = ("numpy", "torch")
-FLOAT_DTYPES = ("float32", "float64")
 
 
-def as_backend(x, backend: str, dtype: str):
-    x = np.asarray(x).astype(dtype)
-    return x if backend == "numpy" else torch.tensor(x, dtype=getattr(torch, dtype))
 
 
-def to_float64(y) -> np.ndarray:
-    if isinstance(y, torch.Tensor):
-        y = y.detach().cpu().numpy()
-    return np.asarray(y, dtype=np.float64)
 
 
-def assert_like(out, like, shape=None) -> None:
-    assert type(out) is type(like)
-    assert out.dtype == like.dtype
-    assert tuple(out.shape) == (tuple(like.shape) if shape is None else shape)
 
 
 # ------------------------------------------------------------------------ cdf_target
