@@ -79,7 +79,7 @@ from proofs_check.reference_b import (
     roundoff_tol,
 )
 
-#: Step sizes batched into every example (the brief's 1e-3, 1e-2, 0.1, 0.5).
+#: Step sizes batched into every example (1e-3, 1e-2, 0.1 and 0.5: small to large trust regions).
 DELTAS = (1e-3, 1e-2, 0.1, 0.5)
 
 #: Clarabel's default stopping tolerances are 1e-8 (duality gap, absolute and relative, and primal/
