@@ -194,31 +194,37 @@ def train(cfg: Config, resume: bool = False, out=sys.stdout) -> Path:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    run_dir = args.resume
     try:
         if args.resume:
-            run_dir = Path(args.resume)
-            if not (run_dir / CHECKPOINT_NAME).exists():
-                raise ConfigError(f"--resume: no checkpoint in {run_dir}")
-            cfg = config_from_dict(json.loads((run_dir / "config.json").read_text(encoding="utf-8")))
+            if not (Path(args.resume) / CHECKPOINT_NAME).exists():
+                raise ConfigError(f"--resume: no checkpoint in {args.resume}")
+            saved = (Path(args.resume) / "config.json").read_text(encoding="utf-8")
+            cfg = config_from_dict(json.loads(saved))
             total = vars(args).get("run.total_steps")
             if total is not None:
                 import dataclasses
 
                 cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, total_steps=total))
             cfg = resolve(cfg)
-            run_dir = train(cfg, resume=True)
+            train(cfg, resume=True)
         else:
             cfg = resolve(config_from_args(args))
-            if (Path(cfg.run.run_dir) / CHECKPOINT_NAME).exists():
-                raise ConfigError(f"{cfg.run.run_dir} already holds a run; continue it with --resume "
-                                  f"{cfg.run.run_dir} or choose another --run-dir")
-            run_dir = train(cfg)
+            run_dir = cfg.run.run_dir
+            if (Path(run_dir) / CHECKPOINT_NAME).exists():
+                raise ConfigError(f"{run_dir} already holds a run; continue it with --resume "
+                                  f"{run_dir} or choose another --run-dir")
+            train(cfg)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except TrainingDiverged as exc:
         print(f"error: training diverged ({exc}); the last good checkpoint is kept", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print(f"\ninterrupted; continue with: python -m fpo_ref.deep.train --resume {run_dir}",
+              file=sys.stderr)
+        return 130
     print(f"run finished: {run_dir}")
     return 0
 

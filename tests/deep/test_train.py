@@ -162,8 +162,7 @@ def test_resume_after_a_kill_on_a_checkpoint_boundary_is_identical(tmp_path, mon
             raise KeyboardInterrupt  # killed right after the checkpoint of epoch 1
 
     monkeypatch.setattr(train_mod, "save_checkpoint", save_then_die)
-    with pytest.raises(KeyboardInterrupt):
-        main([*TINY, "--run-dir", str(cut)])
+    assert main([*TINY, "--run-dir", str(cut)]) == 130  # interrupted, with a hint to --resume
     monkeypatch.setattr(train_mod, "save_checkpoint", real_save)
     assert len(_rows(cut)) == 2
     assert main(["--resume", str(cut)]) == 0
@@ -188,8 +187,7 @@ def test_resume_drops_progress_rows_past_the_checkpoint(tmp_path, monkeypatch):
         real_save(run_dir_, state)
 
     monkeypatch.setattr(train_mod, "save_checkpoint", save_unless_epoch_1)
-    with pytest.raises(KeyboardInterrupt):
-        main([*TINY, "--run-dir", str(run_dir)])
+    assert main([*TINY, "--run-dir", str(run_dir)]) == 130
     assert len(_rows(run_dir)) == 2
     monkeypatch.setattr(train_mod, "save_checkpoint", real_save)
     monkeypatch.setattr(train_mod._ProgressCSV, "append", real_append)
