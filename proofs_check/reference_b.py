@@ -242,6 +242,20 @@ def region_weights(mdp: FiniteMDP, pi_k: np.ndarray, P: np.ndarray | None = None
     return region, np.where(region, d, 0.0), np.where(region, 0.0, d)
 
 
+def ref_optima_vi(mdp: FiniteMDP, pi_k: np.ndarray, P: np.ndarray):
+    """Optima of Problems (7) and (8) by value iteration: ``(region_k, mu_I, mu_O, m, opt_7, opt_8)``.
+
+    ``opt_7 = sum_I d_init V*_M`` (value iteration on the safe-restricted MDP) and
+    ``opt_8 = sum_O d_init F*`` (min-CDF value iteration); ``m`` is the maximal feasible region.
+    """
+    region_k, mu_i, mu_o = region_weights(mdp, pi_k, P)
+    m = ref_max_feasible_region(mdp, P)
+    v_star = ref_safe_optimal_value(mdp, m, P)
+    opt7 = float(np.sum(mu_i[region_k] * v_star[region_k])) if region_k.any() else 0.0
+    opt8 = float(mu_o @ ref_min_cdf(mdp, P))
+    return region_k, mu_i, mu_o, m, opt7, opt8
+
+
 @st.composite
 def mdp_and_policy(draw, max_states: int = 8, max_actions: int = 4, min_states: int = 2,
                    extra_safe_actions: bool = False):

@@ -42,6 +42,7 @@ from proofs_check.reference_b import (
     ref_feasible_region,
     ref_max_feasible_region,
     ref_min_cdf,
+    ref_optima_vi,
     ref_P,
     ref_reach,
     ref_safe_actions,
@@ -178,11 +179,7 @@ def test_appendix_a1_steps(case, data):
     """Each step of A.1 for the package's optimal pair and for drawn optimal pairs."""
     mdp, pi_k = case
     P = ref_P(mdp)
-    region_k, mu_i, mu_o = region_weights(mdp, pi_k, P)
-    m = ref_max_feasible_region(mdp, P)
-    v_star = ref_safe_optimal_value(mdp, m, P)
-    opt7 = float(np.sum(mu_i[region_k] * v_star[region_k])) if region_k.any() else 0.0
-    opt8 = float(mu_o @ ref_min_cdf(mdp, P))
+    _region_k, _mu_i, _mu_o, _m, opt7, opt8 = ref_optima_vi(mdp, pi_k, P)
     for unvisited in ("keep", "optimal"):
         pi_in = solve_inside(mdp, pi_k, unvisited=unvisited).policy
         pi_out = solve_outside(mdp, pi_k, unvisited=unvisited).policy

@@ -34,10 +34,8 @@ from proofs_check.reference_b import (
     ref_deterministic_policies,
     ref_evaluate_batch,
     ref_feasible_region,
-    ref_max_feasible_region,
-    ref_min_cdf,
+    ref_optima_vi,
     ref_P,
-    ref_safe_optimal_value,
     ref_value,
     region_weights,
     roundoff_tol,
@@ -80,11 +78,7 @@ def test_corollary1_value_iteration(case):
     """``obj_10(pi_{k+1}) = opt_7 - opt_8`` with the optima from value iteration."""
     mdp, pi_k = case
     P = ref_P(mdp)
-    region_k, mu_i, mu_o = region_weights(mdp, pi_k, P)
-    m = ref_max_feasible_region(mdp, P)
-    v_star = ref_safe_optimal_value(mdp, m, P)
-    opt7 = float(np.sum(mu_i[region_k] * v_star[region_k])) if region_k.any() else 0.0
-    opt8 = float(mu_o @ ref_min_cdf(mdp, P))
+    _region_k, mu_i, mu_o, _m, opt7, opt8 = ref_optima_vi(mdp, pi_k, P)
     for unvisited in ("keep", "optimal"):
         pi = region_wise_step(mdp, pi_k, unvisited=unvisited).policy
         check_close("Corollary 1 (Eq. 9 optimal for 10)", _objective_10(mdp, pi, P, mu_i, mu_o),

@@ -54,10 +54,8 @@ from proofs_check.reference_b import (
     ref_deterministic_policies,
     ref_evaluate_batch,
     ref_feasible_region,
-    ref_max_feasible_region,
-    ref_min_cdf,
+    ref_optima_vi,
     ref_P,
-    ref_safe_optimal_value,
     ref_value,
     region_weights,
     roundoff_tol,
@@ -107,10 +105,6 @@ def test_theorem1_against_value_iteration(case):
     """Eq. (9) attains (7)'s optimum ``sum_I d_init V*_M`` and (8)'s ``sum_O d_init F*``."""
     mdp, pi_k = case
     P = ref_P(mdp)
-    region_k, mu_i, mu_o = region_weights(mdp, pi_k, P)
-    m = ref_max_feasible_region(mdp, P)
+    region_k, _mu_i, _mu_o, m, opt7, opt8 = ref_optima_vi(mdp, pi_k, P)
     assert np.all(m[region_k]), "every feasible region lies in the maximal one"
-    v_star = ref_safe_optimal_value(mdp, m, P)
-    opt7 = float(np.sum(mu_i[region_k] * v_star[region_k])) if region_k.any() else 0.0
-    opt8 = float(mu_o @ ref_min_cdf(mdp, P))
     _check_step_against(mdp, pi_k, opt7, opt8, P, "value iteration")
