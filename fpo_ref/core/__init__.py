@@ -31,6 +31,7 @@ Paper objects
 ``cdf_gae``                  GAE of the CDF (Eq. (15), App. B.1)
 ``region_weight``            ``α(x)`` (Sec. 4.4)
 ``region_wise_advantage``    ``Ā(x, u)`` (Sec. 4.4, sign-corrected)
+``beta_increment``           the increment of ``β`` in Eq. (14), before the step size
 ``beta_step``                update of ``β`` (Eq. (14))
 ``feasibility_loss``         Eq. (16)
 ``value_loss``               Eq. (17)
@@ -45,10 +46,11 @@ tests and checks.
 from fpo_ref.core.advantages import cdf_gae, cdf_gae_reference, gae, gae_reference
 from fpo_ref.core.lagrangian import lagrangian_advantage
 from fpo_ref.core.losses import clipped_policy_loss, feasibility_loss, value_loss
-from fpo_ref.core.region import beta_step, region_weight, region_wise_advantage
+from fpo_ref.core.region import beta_increment, beta_step, region_weight, region_wise_advantage
 from fpo_ref.core.targets import cdf_target, cdf_td_error
 
 __all__ = [
+    "beta_increment",
     "beta_step",
     "cdf_gae",
     "cdf_gae_reference",

@@ -22,7 +22,7 @@ from fpo_ref.core._validation import (
     namespace,
 )
 
-__all__ = ["beta_step", "region_weight", "region_wise_advantage"]
+__all__ = ["beta_increment", "beta_step", "region_weight", "region_wise_advantage"]
 
 
 def _region_weight(xp: Any, f: Any, eps: float, beta: float) -> Any:
@@ -124,6 +124,57 @@ def region_wise_advantage(adv_r: Any, adv_f: Any, f: Any, eps: float, beta: floa
     return alpha * adv_r - (1.0 - alpha) * adv_f
 
 
+def beta_increment(f: Any, adv_f: Any, ratio: Any, gamma: float, eps: float) -> float:
+    """The ascent direction of Eq. (14): ``g = mean(1[F ≤ ε] ρ (F + A_F/(1 − γ) − ε)₊)``.
+
+    ``beta_step`` moves ``β`` by ``η · g``; the ``--beta-optimizer adam`` ablation feeds ``−g`` to
+    Adam as the gradient of ``β`` instead (docs/algorithm.md). ``g ≥ 0`` always.
+
+    Paper: Eq. (14).
+
+    Args:
+        f: ``F_ϕ(x)`` (real floating, any shape, at least one sample).
+        adv_f: feasibility advantage ``A_F(x, u)`` (same shape and dtype).
+        ratio: importance ratio ``π_θ(u|x) / π_θk(u|x) ≥ 0`` (same shape and dtype).
+        gamma: discount factor of the CDF, in (0, 1).
+        eps: feasibility threshold ``ε > 0``.
+
+    Returns:
+        ``g`` as a Python ``float``.
+
+    Raises:
+        ValueError: different shapes or dtypes, an empty batch, ``gamma`` outside (0, 1),
+            ``eps <= 0``, or a negative ratio.
+
+    Example:
+        Only the second sample is inside the region and predicted to leave it:
+        ``(0.0625 + 0.25/(1 − 0.5) − 0.125) / 4 = 0.109375``.
+
+        >>> import numpy as np
+        >>> beta_increment(np.array([0.0, 0.0625, 0.125, 0.5]), np.array([0.0, 0.25, 0.0, 1.0]),
+        ...                np.ones(4), gamma=0.5, eps=0.125)
+        0.109375
+    """
+    return _beta_increment("beta_increment", f, adv_f, ratio, gamma, eps)
+
+
+def _beta_increment(fn: str, f: Any, adv_f: Any, ratio: Any, gamma: float, eps: float) -> float:
+    xp = namespace(fn, f=f, adv_f=adv_f, ratio=ratio)
+    gamma = check_discount(fn, gamma)
+    eps = check_positive(fn, eps, "eps")
+    shape = check_same_shape(fn, f=f, adv_f=adv_f, ratio=ratio)
+    check_nonempty(fn, shape, "f, adv_f and ratio")
+    check_floating(fn, xp, f=f, adv_f=adv_f, ratio=ratio)
+    if not bool(xp.all(ratio >= 0.0)):
+        raise ValueError(f"{fn}: ratio must be >= 0 (an importance ratio); got negative values")
+    excess = xp.clip(f + adv_f / (1.0 - gamma) - eps, 0.0, None)
+    term = xp.where(f <= eps, ratio * excess, xp.zeros_like(excess))
+    increment = xp.mean(term)
+    if is_torch_array(increment):
+        increment = increment.detach()  # β is not trained by autograd; float() of a grad tensor warns
+    return float(increment)
+
+
 def beta_step(beta: float, f: Any, adv_f: Any, ratio: Any, gamma: float, eps: float,
               lr: float) -> float:
     """One ascent step on the exponent: ``β ← β + η · mean(1[F ≤ ε] ρ (F + A_F/(1 − γ) − ε)₊)``.
@@ -167,19 +218,6 @@ def beta_step(beta: float, f: Any, adv_f: Any, ratio: Any, gamma: float, eps: fl
         1.0546875
     """
     fn = "beta_step"
-    xp = namespace(fn, f=f, adv_f=adv_f, ratio=ratio)
     beta = check_positive(fn, beta, "beta")
-    gamma = check_discount(fn, gamma)
-    eps = check_positive(fn, eps, "eps")
     lr = check_nonnegative(fn, lr, "lr")
-    shape = check_same_shape(fn, f=f, adv_f=adv_f, ratio=ratio)
-    check_nonempty(fn, shape, "f, adv_f and ratio")
-    check_floating(fn, xp, f=f, adv_f=adv_f, ratio=ratio)
-    if not bool(xp.all(ratio >= 0.0)):
-        raise ValueError(f"{fn}: ratio must be >= 0 (an importance ratio); got negative values")
-    excess = xp.clip(f + adv_f / (1.0 - gamma) - eps, 0.0, None)
-    term = xp.where(f <= eps, ratio * excess, xp.zeros_like(excess))
-    increment = xp.mean(term)
-    if is_torch_array(increment):
-        increment = increment.detach()  # β is not trained by autograd; float() of a grad tensor warns
-    return beta + lr * float(increment)
+    return beta + lr * _beta_increment(fn, f, adv_f, ratio, gamma, eps)

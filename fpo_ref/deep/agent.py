@@ -11,6 +11,11 @@ and the scalar they adapt (Sec. 4.4, Algorithm 1):
   Eq. (16), and ``β`` stepped by Eq. (14) once per epoch (``--beta-update epoch``, the default) or
   after every policy minibatch (``--beta-update minibatch``).
 
+Two ablation switches reproduce where the authors' released code departs from the paper:
+``--feasible-mask target`` decides the region and ``α`` from the GAE target ``F_phi + A_F``
+instead of ``F_phi``, and ``--beta-optimizer adam`` moves ``β`` with Adam on the Eq. (14)
+increment instead of the plain step (docs/algorithm.md).
+
 Every formula is a call into :mod:`fpo_ref.core`; the advantages are computed in float64 numpy.
 """
 
@@ -61,6 +66,10 @@ class Agent(nn.Module):
         self.opt_v = torch.optim.Adam(self.v.parameters(), lr=ppo.critic_lr)
         self.opt_f = torch.optim.Adam(self.f.parameters(), lr=ppo.critic_lr)
         self.beta = float(cfg.fpo.beta_init)
+        # The --beta-optimizer adam ablation: Adam on -g for a float64 copy of beta (not a module
+        # parameter, so checkpoints of every algorithm have the same model keys).
+        self._beta_t = torch.tensor(self.beta, dtype=torch.float64, requires_grad=True)
+        self.opt_beta = torch.optim.Adam([self._beta_t], lr=cfg.fpo.beta_lr)
         self.multiplier = nn.Parameter(torch.tensor(float(cfg.lagrange.lagrange_init)))
         self.opt_multiplier = torch.optim.Adam([self.multiplier], lr=cfg.lagrange.lagrange_lr)
 
@@ -104,7 +113,12 @@ class Agent(nn.Module):
         norm = _standardise if ppo.adv_normalize else (lambda x: x)
         flat["adv_r_n"] = norm(flat["adv_r"])
         flat["adv_f_n"] = norm(flat["adv_f"])
-        flat["feasible"] = flat["f"] <= fpo.eps
+        if fpo.feasible_mask == "target":  # the GAE target of F, in [0, 1] for the CDF
+            target = flat["f"] + flat["adv_f"]
+            flat["f_mask"] = np.clip(target, 0.0, 1.0) if fpo.feasibility == "cdf" else target
+        else:
+            flat["f_mask"] = flat["f"]
+        flat["feasible"] = flat["f_mask"] <= fpo.eps
         return Advantages(**flat)
 
     def policy_advantage(self, a: Advantages, idx: np.ndarray) -> np.ndarray:
@@ -113,8 +127,25 @@ class Agent(nn.Module):
             return a.adv_r_n[idx]
         if self.algo == "ppo_lag":
             return core.lagrangian_advantage(a.adv_r_n[idx], a.adv_f_n[idx], float(self.multiplier.detach()))
-        return core.region_wise_advantage(a.adv_r_n[idx], a.adv_f_n[idx], a.f[idx], self.cfg.fpo.eps,
+        return core.region_wise_advantage(a.adv_r_n[idx], a.adv_f_n[idx], a.f_mask[idx], self.cfg.fpo.eps,
                                           self.beta)
+
+    # ---- the exponent (FPO) ---------------------------------------------------------------
+    def step_beta(self, f: np.ndarray, adv_f: np.ndarray, ratio: np.ndarray) -> None:
+        """Move ``β`` by Eq. (14) on these samples: the plain step, or Adam (the ablation)."""
+        fpo = self.cfg.fpo
+        gamma = self.cfg.ppo.cost_gamma
+        if fpo.beta_optimizer == "step":
+            self.beta = core.beta_step(self.beta, f, adv_f, ratio, gamma, fpo.eps, fpo.beta_lr)
+            return
+        g = core.beta_increment(f, adv_f, ratio, gamma, fpo.eps)
+        with torch.no_grad():
+            self._beta_t.fill_(self.beta)
+        self.opt_beta.zero_grad()
+        self._beta_t.grad = torch.tensor(-g, dtype=torch.float64)
+        self.opt_beta.step()
+        # g >= 0, so Adam's first moment is <= 0 and its step never lowers beta.
+        self.beta = float(self._beta_t.detach())
 
     # ---- the multiplier (PPO-Lag) ---------------------------------------------------------
     def update_multiplier(self, mean_episode_cost: float) -> None:
@@ -177,9 +208,7 @@ class Agent(nn.Module):
                 nn.utils.clip_grad_norm_(self.actor.parameters(), ppo.max_grad_norm)
                 self.opt_actor.step()
                 if self.algo == "fpo" and fpo.beta_update == "minibatch":  # Eq. (14), this minibatch's ratio
-                    self.beta = core.beta_step(self.beta, a.f[idx], a.adv_f[idx],
-                                               ratio.detach().double().numpy(), ppo.cost_gamma,
-                                               fpo.eps, fpo.beta_lr)
+                    self.step_beta(a.f[idx], a.adv_f[idx], ratio.detach().double().numpy())
                 sums["loss_pi"] += float(loss_pi.detach())
                 sums["entropy"] += float(entropy.detach())
                 sums["clip_frac"] += float(((ratio - 1).abs() > ppo.clip).float().mean())
@@ -192,8 +221,7 @@ class Agent(nn.Module):
         if self.algo == "fpo" and fpo.beta_update == "epoch":  # one Eq. (14) step on the whole batch
             with torch.no_grad():
                 ratio_all = torch.exp(self.actor.log_prob(obs, act) - logp_old)
-            self.beta = core.beta_step(self.beta, a.f, a.adv_f, ratio_all.double().numpy(), ppo.cost_gamma,
-                                       fpo.eps, fpo.beta_lr)
+            self.step_beta(a.f, a.adv_f, ratio_all.double().numpy())
         out = {k: v / max(steps, 1) for k, v in sums.items()}
         returns = a.v + a.adv_r
         var = np.var(returns)

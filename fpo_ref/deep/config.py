@@ -112,6 +112,13 @@ class FPOConfig:
     beta_update: str = _f("epoch", "when to apply Eq. (14): once per epoch over the whole batch (epoch) or "
                           "after every policy minibatch (minibatch, the literal reading of Algorithm 1, "
                           "which drives beta up 200x faster; docs/findings.md F-I-10)")
+    feasible_mask: str = _f("critic", "what decides the feasible region {F <= eps} and the weight alpha: the "
+                            "critic's F_phi(x) (critic, Sec. 4.4) or the GAE target F_phi(x) + A_F, clipped "
+                            "to [0, 1] for the CDF (target, the variant of the authors' released code; "
+                            "ablation)")
+    beta_optimizer: str = _f("step", "how the Eq. (14) increment g moves beta: the plain step "
+                             "beta += beta_lr * g (step, Eq. 14) or Adam with learning rate beta_lr on "
+                             "the gradient -g (adam, the variant of the authors' released code; ablation)")
 
 
 @dataclass(frozen=True)
@@ -265,4 +272,8 @@ def resolve(cfg: Config) -> Config:
         raise ConfigError(f"--beta-update must be minibatch or epoch, got {fpo.beta_update!r}")
     if fpo.feasibility not in ("cdf", "cvf"):
         raise ConfigError(f"--feasibility must be cdf or cvf, got {fpo.feasibility!r}")
+    if fpo.feasible_mask not in ("critic", "target"):
+        raise ConfigError(f"--feasible-mask must be critic or target, got {fpo.feasible_mask!r}")
+    if fpo.beta_optimizer not in ("step", "adam"):
+        raise ConfigError(f"--beta-optimizer must be step or adam, got {fpo.beta_optimizer!r}")
     return Config(run=run, ppo=ppo, lagrange=lag, fpo=fpo)

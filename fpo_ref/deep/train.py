@@ -90,6 +90,7 @@ def _agent_state(agent: Agent) -> dict:
         "opt_v": agent.opt_v.state_dict(),
         "opt_f": agent.opt_f.state_dict(),
         "opt_multiplier": agent.opt_multiplier.state_dict(),
+        "opt_beta": agent.opt_beta.state_dict(),
         "beta": agent.beta,
     }
 
@@ -100,6 +101,7 @@ def _load_agent_state(agent: Agent, state: dict) -> None:
     agent.opt_v.load_state_dict(state["opt_v"])
     agent.opt_f.load_state_dict(state["opt_f"])
     agent.opt_multiplier.load_state_dict(state["opt_multiplier"])
+    agent.opt_beta.load_state_dict(state["opt_beta"])
     agent.beta = float(state["beta"])
 
 

@@ -1,5 +1,5 @@
 """Tests of the region-wise weighting of Sec. 4.4: ``region_weight``, ``region_wise_advantage``
-(with the sign correction) and ``beta_step`` (Eq. (14)).
+(with the sign correction), ``beta_increment`` and ``beta_step`` (Eq. (14)).
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from fpo_ref.core import (
+    beta_increment,
     beta_step,
     clipped_policy_loss,
     region_weight,
@@ -294,3 +295,51 @@ def test_beta_step_errors():
         beta_step(1.0, np.zeros(0), np.zeros(0), np.zeros(0), 0.9, 0.1, 0.1)
     with pytest.raises(ValueError, match="ratio must be >= 0"):
         beta_step(1.0, z, z, np.array([1.0, -0.5, 1.0]), 0.9, 0.1, 0.1)
+
+
+# -------------------------------------------------------------------- beta_increment
+def beta_increment_loop(f, adv_f, ratio, gamma, eps) -> float:
+    """Eq. (14)'s sample mean, one sample at a time in Python floats."""
+    total = 0.0
+    for fi, ai, ri in zip(f.tolist(), adv_f.tolist(), ratio.tolist(), strict=True):
+        if fi <= eps:
+            total += ri * max(fi + ai / (1.0 - gamma) - eps, 0.0)
+    return total / len(f)
+
+
+def test_beta_increment_hand_example():
+    """The samples of ``test_beta_step_hand_example_with_ratios``: 0.165 / 4 = 0.04125."""
+    f = np.array([0.0, 0.05, 0.2, 0.1])
+    adv_f = np.array([0.01, 0.04, 0.5, 0.05])
+    g = beta_increment(f, adv_f, np.array([2.0, 0.5, 3.0, 1.5]), gamma=0.5, eps=0.1)
+    assert isinstance(g, float)
+    assert g == pytest.approx(0.04125, rel=0, abs=F64_ATOL)
+
+
+@given(st.integers(0, 2**32 - 1), st.integers(1, 30), st.floats(0.01, 0.99), st.floats(0.01, 0.5))
+def test_beta_increment_against_loop(seed, n, gamma, eps):
+    rng = np.random.default_rng(seed)
+    f, adv_f, ratio = rng.uniform(0, 0.6, n), rng.uniform(-1, 1, n), rng.uniform(0, 3, n)
+    g = beta_increment(f, adv_f, ratio, gamma, eps)
+    # |terms| ≤ 3 · (0.6 + 1/0.01) ≈ 300; a sum of 30 such terms in float64 is exact to ~1e-11.
+    assert g == pytest.approx(beta_increment_loop(f, adv_f, ratio, gamma, eps), rel=0, abs=1e-10)
+    assert g >= 0.0
+
+
+@pytest.mark.parametrize("dtype", FLOAT_DTYPES)
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_beta_increment_backends(backend, dtype):
+    f, adv_f = np.array([0.0, 0.05, 0.2, 0.1]), np.array([0.01, 0.04, 0.5, 0.05])
+    ratio = np.array([2.0, 0.5, 3.0, 1.5])
+    args = [as_backend(x, backend, dtype) for x in (f, adv_f, ratio)]
+    assert beta_increment(*args, gamma=0.5, eps=0.1) == pytest.approx(0.04125, rel=0, abs=ATOL[dtype])
+
+
+def test_beta_increment_errors():
+    z = np.zeros(3)
+    with pytest.raises(ValueError, match=r"beta_increment.*gamma"):
+        beta_increment(z, z, np.ones(3), 1.0, 0.1)
+    with pytest.raises(ValueError, match=r"beta_increment.*eps"):
+        beta_increment(z, z, np.ones(3), 0.9, 0.0)
+    with pytest.raises(ValueError, match="ratio must be >= 0"):
+        beta_increment(z, z, -np.ones(3), 0.9, 0.1)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import itertools
 import json
 
@@ -76,6 +77,8 @@ def test_every_config_field_has_a_flag_with_help(capsys):
         (["--feasibility", "hj"], "--feasibility must be cdf or cvf"),
         (["--beta-init", "0"], "--beta-init must be positive"),
         (["--beta-update", "sometimes"], "--beta-update must be minibatch or epoch"),
+        (["--feasible-mask", "gae"], "--feasible-mask must be critic or target"),
+        (["--beta-optimizer", "sgd"], "--beta-optimizer must be step or adam"),
     ],
 )
 def test_bad_configuration_is_a_message_not_a_traceback(argv, message, capsys):
@@ -242,14 +245,100 @@ def test_fpo_with_the_feasibility_terms_off_is_ppo():
     rng = np.random.default_rng(0)
     n = 64
     a = Advantages(adv_r=rng.normal(size=n), adv_f=rng.normal(size=n), v=rng.normal(size=n),
-                   f=np.zeros(n), adv_r_n=rng.normal(size=n), adv_f_n=rng.normal(size=n),
-                   feasible=np.ones(n, bool))
+                   f=np.zeros(n), f_mask=np.zeros(n), adv_r_n=rng.normal(size=n),
+                   adv_f_n=rng.normal(size=n), feasible=np.ones(n, bool))
     idx = np.arange(n)
     np.testing.assert_array_equal(fpo.policy_advantage(a, idx), ppo.policy_advantage(a, idx))
     # and where F > eps it is -A_F (sign-corrected, see docs/findings.md)
-    a.f = np.full(n, 0.5)
+    a.f = a.f_mask = np.full(n, 0.5)
     np.testing.assert_allclose(fpo.policy_advantage(a, idx), -a.adv_f_n, rtol=0, atol=1e-12)
 
 
 def test_config_errors_are_value_errors():
     assert issubclass(ConfigError, ValueError)
+
+
+def _fpo_agent(**fpo_fields) -> Agent:
+    cfg = resolve(Config())
+    cfg = Config(run=cfg.run, ppo=cfg.ppo, lagrange=cfg.lagrange,
+                 fpo=dataclasses.replace(cfg.fpo, **fpo_fields))
+    return Agent(3, 1, cfg, torch.Generator().manual_seed(0))
+
+
+def test_feasible_mask_target_uses_the_clipped_gae_target():
+    """--feasible-mask target: the region and alpha come from clip(F_phi + A_F, 0, 1), not F_phi.
+
+    One truncated step without violation per env: Eq. (15) gives A_F = gamma * F(x') - F_phi, so
+    the GAE target is gamma * F(x'). With targets (0.02, 0.15, 0.05, -0.1, 1.5), clipped to
+    (0.02, 0.15, 0.05, 0, 1), eps = 0.1 and beta = 1, alpha = (0.8, 0, 0.5, 1, 0)."""
+    eps, beta = 0.1, 1.0
+    agent = _fpo_agent(feasible_mask="target", eps=eps, beta_init=beta)
+    gamma = agent.cfg.ppo.cost_gamma
+    f = np.array([0.0, 0.05, 0.3, 0.0, 0.0])
+    ro = _OneTruncatedStep(f, f_next=np.array([0.02, 0.15, 0.05, -0.1, 1.5]) / gamma)
+    a = agent.advantages(ro)
+    np.testing.assert_allclose(a.f_mask, [0.02, 0.15, 0.05, 0.0, 1.0], rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(a.feasible, [True, False, True, True, False])
+    alpha = np.array([0.8, 0.0, 0.5, 1.0, 0.0])
+    idx = np.arange(f.size)
+    expected = alpha * a.adv_r_n - (1 - alpha) * a.adv_f_n
+    np.testing.assert_allclose(agent.policy_advantage(a, idx), expected, rtol=0, atol=1e-12)
+    # The paper's mask (the default) decides on F_phi: only state 2 is outside.
+    default = _fpo_agent(eps=eps, beta_init=beta).advantages(ro)
+    np.testing.assert_array_equal(default.feasible, [True, True, False, True, True])
+
+
+class _OneTruncatedStep:
+    """A rollout of one step in each of ``f.size`` envs, truncated, reward 0 and cost 0."""
+
+    def __init__(self, f: np.ndarray, f_next: np.ndarray):
+        shape = (1, f.size)
+        self.f, self.f_next = f.reshape(shape), f_next.reshape(shape)
+        self.cost = self.r = self.v = self.v_next = np.zeros(shape)
+        self.terminated = np.zeros(shape, bool)
+        self.truncated = np.ones(shape, bool)
+
+
+def test_beta_optimizer_adam_takes_adam_steps():
+    """--beta-optimizer adam: Adam (lr = beta_lr, betas 0.9/0.999, eps 1e-8) on the gradient -g.
+    The first step of Adam moves by lr * g / (g + 1e-8) after bias correction; the second by
+    lr * m2_hat / (sqrt(v2_hat) + 1e-8) with m2 = 0.9*0.1*g1 + 0.1*g2 ... written out below."""
+    lr = 0.035
+    agent = _fpo_agent(beta_optimizer="adam", beta_lr=lr, beta_init=0.001)
+    f, adv_f, ratio = np.array([0.05, 0.2]), np.array([0.01, 0.0]), np.ones(2)
+    gamma = agent.cfg.ppo.cost_gamma
+    g1 = 0.5 * (0.05 + 0.01 / (1 - gamma) - 0.1)  # the second sample is outside the region
+    assert g1 > 0
+    agent.step_beta(f, adv_f, ratio)
+    assert agent.beta == pytest.approx(0.001 + lr * g1 / (g1 + 1e-8), rel=0, abs=1e-15)
+    beta1 = agent.beta
+    agent.step_beta(np.array([0.0]), np.array([0.0]), np.ones(1))  # g2 = 0: momentum carries on
+    m2 = 0.9 * (0.1 * g1) / (1 - 0.9**2)
+    v2 = 0.999 * (0.001 * g1**2) / (1 - 0.999**2)
+    assert agent.beta == pytest.approx(beta1 + lr * m2 / (np.sqrt(v2) + 1e-8), rel=0, abs=1e-15)
+    # The plain step of Eq. (14) moves by lr * g instead.
+    plain = _fpo_agent(beta_lr=lr, beta_init=0.001)
+    plain.step_beta(f, adv_f, ratio)
+    assert plain.beta == pytest.approx(0.001 + lr * g1, rel=0, abs=1e-15)
+
+
+@pytest.mark.parametrize("switch", [["--feasible-mask", "target"], ["--beta-optimizer", "adam"]])
+def test_ablation_switches_train_and_resume(switch, tmp_path, monkeypatch):
+    """Each ablation trains; killed after the checkpoint of epoch 1 and resumed, it ends exactly as
+    the uninterrupted run (the Adam state of beta is in the checkpoint)."""
+    full, cut = tmp_path / "full", tmp_path / "cut"
+    assert main([*TINY, *switch, "--run-dir", str(full)]) == 0
+    real_save = train_mod.save_checkpoint
+
+    def save_then_die(run_dir, state):
+        real_save(run_dir, state)
+        if state["epoch"] == 1:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(train_mod, "save_checkpoint", save_then_die)
+    assert main([*TINY, *switch, "--run-dir", str(cut)]) == 130
+    monkeypatch.setattr(train_mod, "save_checkpoint", real_save)
+    assert main(["--resume", str(cut)]) == 0
+    assert _without_timing(_rows(cut)) == _without_timing(_rows(full))
+    beta = [float(r["beta"]) for r in _rows(full)]
+    assert all(b2 >= b1 for b1, b2 in itertools.pairwise(beta))
