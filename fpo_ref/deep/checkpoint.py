@@ -2,7 +2,13 @@
 
 A checkpoint holds everything needed to continue a run bit-for-bit at an epoch boundary: the
 networks, optimisers, observation normaliser, ``β`` and the Lagrange multiplier (inside the agent's
-state), the torch and numpy generator states, and the epoch and step counters.
+state), the torch and numpy generator states, and the epoch and step counters. Only the latest
+checkpoint is kept.
+
+Snapshots keep the feasibility critic ``F_phi`` and the observation normaliser of chosen epochs, for
+plots of the learned feasible region over training (Figure 3): ``snapshots/epoch-<K>.pt`` after
+``K`` epochs, for ``K`` in 1, 2, 5, 10, 20, 50, 100, ... (:func:`is_snapshot_epoch`) and after the
+last epoch.
 """
 
 from __future__ import annotations
@@ -14,9 +20,20 @@ from typing import Any
 
 import torch
 
-__all__ = ["CHECKPOINT_NAME", "atomic_write_bytes", "load_checkpoint", "save_checkpoint"]
+__all__ = [
+    "CHECKPOINT_NAME",
+    "SNAPSHOT_DIR",
+    "atomic_write_bytes",
+    "is_snapshot_epoch",
+    "list_snapshots",
+    "load_checkpoint",
+    "load_snapshot",
+    "save_checkpoint",
+    "save_snapshot",
+]
 
 CHECKPOINT_NAME = "checkpoint.pt"
+SNAPSHOT_DIR = "snapshots"
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -54,4 +71,49 @@ def load_checkpoint(run_dir: Path) -> dict[str, Any]:
     path = Path(run_dir) / CHECKPOINT_NAME
     if not path.exists():
         raise FileNotFoundError(f"no checkpoint at {path}")
+    return torch.load(path, map_location="cpu", weights_only=False)
+
+
+def is_snapshot_epoch(epochs_done: int) -> bool:
+    """Whether a snapshot is kept after ``epochs_done`` epochs: 1, 2 and 5 times a power of ten.
+
+    >>> [k for k in range(1, 600) if is_snapshot_epoch(k)]
+    [1, 2, 5, 10, 20, 50, 100, 200, 500]
+    """
+    if epochs_done < 1:
+        return False
+    while epochs_done % 10 == 0:
+        epochs_done //= 10
+    return epochs_done in (1, 2, 5)
+
+
+def _snapshot_path(run_dir: Path, epochs_done: int) -> Path:
+    return Path(run_dir) / SNAPSHOT_DIR / f"epoch-{epochs_done:05d}.pt"
+
+
+def save_snapshot(run_dir: Path, epochs_done: int, state: dict[str, Any]) -> Path:
+    """Write ``state`` (e.g. ``F_phi`` and the normaliser) as the snapshot after ``epochs_done`` epochs."""
+    import io
+
+    path = _snapshot_path(run_dir, epochs_done)
+    path.parent.mkdir(exist_ok=True)
+    buf = io.BytesIO()
+    torch.save(state, buf)
+    atomic_write_bytes(path, buf.getvalue())
+    return path
+
+
+def list_snapshots(run_dir: Path) -> list[int]:
+    """The epoch counts that ``run_dir`` has snapshots of, ascending."""
+    folder = Path(run_dir) / SNAPSHOT_DIR
+    if not folder.is_dir():
+        return []
+    return sorted(int(p.stem.removeprefix("epoch-")) for p in folder.glob("epoch-*.pt"))
+
+
+def load_snapshot(run_dir: Path, epochs_done: int) -> dict[str, Any]:
+    path = _snapshot_path(run_dir, epochs_done)
+    if not path.exists():
+        have = ", ".join(map(str, list_snapshots(run_dir))) or "none"
+        raise FileNotFoundError(f"no snapshot after {epochs_done} epochs in {run_dir} (it has: {have})")
     return torch.load(path, map_location="cpu", weights_only=False)

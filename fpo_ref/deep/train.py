@@ -2,8 +2,9 @@
 
 With no arguments it trains FPO on SafetyHopperVelocity-v1 with the paper's Table 1 settings.
 Every config field is a flag (``--help``). A run folder holds ``config.json`` (resolved),
-``progress.csv`` (one row per epoch), TensorBoard events under ``tb/`` and ``checkpoint.pt``
-(written atomically); ``--resume DIR`` continues a killed run from its last checkpoint.
+``progress.csv`` (one row per epoch), TensorBoard events under ``tb/``, ``checkpoint.pt``
+(written atomically) and ``snapshots/`` (``F_phi`` after 1, 2, 5, 10, 20, 50, ... epochs and the
+last); ``--resume DIR`` continues a killed run from its last checkpoint.
 
 The loop reads top to bottom: seed, environments, then per epoch: rollout, multiplier,
 advantages, update, log, checkpoint.
@@ -23,7 +24,14 @@ import numpy as np
 import torch
 
 from fpo_ref.deep.agent import Agent, TrainingDiverged
-from fpo_ref.deep.checkpoint import CHECKPOINT_NAME, atomic_write_bytes, load_checkpoint, save_checkpoint
+from fpo_ref.deep.checkpoint import (
+    CHECKPOINT_NAME,
+    atomic_write_bytes,
+    is_snapshot_epoch,
+    load_checkpoint,
+    save_checkpoint,
+    save_snapshot,
+)
 from fpo_ref.deep.config import (
     Config,
     ConfigError,
@@ -175,7 +183,11 @@ def train(cfg: Config, resume: bool = False, out=sys.stdout) -> Path:
                 writer.add_scalar(key, row[key], epoch)
             writer.flush()
 
-            # Checkpoint.
+            # Checkpoint; before it, F_phi for feasible-region plots (a resumed run redoes both).
+            if is_snapshot_epoch(epoch + 1) or epoch == n_epochs - 1:
+                save_snapshot(run_dir, epoch + 1, {"epoch": epoch, "env_steps": env_steps,
+                                                   "f": agent.f.state_dict(),
+                                                   "norm": agent.norm.state_dict()})
             if (epoch + 1) % run.checkpoint_every == 0 or epoch == n_epochs - 1:
                 save_checkpoint(run_dir, {
                     "epoch": epoch, "env_steps": env_steps, "elapsed": elapsed,
