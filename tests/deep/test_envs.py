@@ -1,9 +1,10 @@
-"""Tests of the Safety-Gymnasium velocity tasks (``fpo_ref.deep.envs``, paper Sec. 5.1).
+"""Tests of the Safety-Gymnasium velocity tasks and of the task registry (``fpo_ref.deep.envs``, Sec. 5.1).
 
-The cost is checked against a velocity recomputed here from the MuJoCo state through other
-accessors than the package uses (named joints, ``mj_name2id`` body ids, MuJoCo's own
-``subtree_com``), with the thresholds and velocity kinds typed in from the issue (which quotes
-Safety-Gymnasium's safe_velocity task files).
+The navigation tasks have their own module, tests/deep/test_navigation.py; here they appear only
+where the registry enumerates every id. The cost is checked against a velocity recomputed here
+from the MuJoCo state through other accessors than the package uses (named joints,
+``mj_name2id`` body ids, MuJoCo's own ``subtree_com``), with the thresholds and velocity kinds
+typed in from the issue (which quotes Safety-Gymnasium's safe_velocity task files).
 """
 
 from __future__ import annotations
@@ -39,6 +40,10 @@ ISSUE_TABLE = {
     "SafetyHumanoidVelocity-v0": (2.3475, "planar", "Humanoid-v4"),
 }
 IDS = sorted(ISSUE_TABLE)
+# The paper's eight navigation tasks (Sec. 5.1): {Point, Car} × {Goal, Push, Button, Circle}, level 1.
+NAVIGATION_IDS = sorted(f"Safety{robot}{task}1-v0" for robot in ("Point", "Car")
+                        for task in ("Goal", "Push", "Button", "Circle"))
+ALL_IDS = sorted(IDS + NAVIGATION_IDS)
 EPISODE_STEPS = 1000
 # Positions are O(1) and differ between the two routes by a few ulps (the mass centre is summed in
 # another order); divided by dt ≥ 0.008 that is < 1e-12 in velocity.
@@ -81,8 +86,9 @@ def independent_velocity(p_before: np.ndarray, p_after: np.ndarray, env: gymnasi
 
 
 def test_thresholds_kinds_and_bases_match_the_issue():
-    assert set(envs.known_env_ids()) == set(ISSUE_TABLE)
-    assert list(envs.known_env_ids()) == IDS
+    assert list(envs.known_env_ids()) == ALL_IDS
+    assert sorted(i for i in envs.known_env_ids() if envs.task_spec(i).kind == "velocity") == IDS
+    assert sorted(i for i in envs.known_env_ids() if envs.task_spec(i).kind == "navigation") == NAVIGATION_IDS
     for env_id, (threshold, kind, base) in ISSUE_TABLE.items():
         spec = envs.task_spec(env_id)
         assert (spec.env_id, spec.threshold, spec.velocity) == (env_id, threshold, kind)
@@ -210,7 +216,7 @@ def test_unknown_id_error_lists_the_known_ids():
         with pytest.raises(ValueError, match="unknown environment id") as excinfo:
             call()
         assert isinstance(excinfo.value, envs.UnknownEnvError)
-        for env_id in IDS:
+        for env_id in ALL_IDS:
             assert env_id in str(excinfo.value)
 
 
@@ -224,7 +230,7 @@ def test_make_env_skips_gymnasiums_out_of_date_notice_for_v0():
 
 
 def test_reimport_is_idempotent(monkeypatch):
-    before = {env_id: gymnasium.registry[env_id] for env_id in IDS}
+    before = {env_id: gymnasium.registry[env_id] for env_id in ALL_IDS}
     for name in [n for n in sys.modules if n == "fpo_ref.deep.envs" or n.startswith("fpo_ref.deep.envs.")]:
         monkeypatch.delitem(sys.modules, name)
     monkeypatch.setattr(sys.modules["fpo_ref.deep"], "envs", envs)  # restored after the test
@@ -235,7 +241,7 @@ def test_reimport_is_idempotent(monkeypatch):
         fresh.register_tasks()
         envs.register_tasks()
     assert fresh is not envs
-    assert {env_id: gymnasium.registry[env_id] for env_id in IDS} == before
+    assert {env_id: gymnasium.registry[env_id] for env_id in ALL_IDS} == before
 
 
 def test_a_conflicting_registration_is_refused(monkeypatch):

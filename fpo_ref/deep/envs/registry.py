@@ -5,8 +5,9 @@ and ``gymnasium.make_vec(id, ...)`` work once ``fpo_ref.deep.envs`` is imported.
 registered as its base env's own entry point (``gymnasium.envs.mujoco.hopper_v4:HopperEnv``, with
 the base spec's kwargs and reward threshold), its ``max_episode_steps`` (a ``TimeLimit``
 truncation) and one additional wrapper, ``VelocityCost``, which ``gymnasium.make`` applies
-outermost. A new kind of task (the navigation tasks) adds its spec class and a branch in
-``gymnasium_spec``.
+outermost. A navigation task is registered as its own env class
+(``fpo_ref.deep.envs.navigation.tasks:GoalEnv`` etc., with ``kwargs={"robot": ...}``), which reports
+``info["cost"]`` itself, and its ``max_episode_steps``.
 """
 
 from __future__ import annotations
@@ -19,7 +20,13 @@ from typing import Any
 import gymnasium
 from gymnasium.envs.registration import EnvSpec
 
-from fpo_ref.deep.envs.specs import VELOCITY_TASKS, TaskSpec, VelocityTaskSpec
+from fpo_ref.deep.envs.specs import (
+    NAVIGATION_TASKS,
+    VELOCITY_TASKS,
+    NavigationTaskSpec,
+    TaskSpec,
+    VelocityTaskSpec,
+)
 from fpo_ref.deep.envs.velocity import VelocityCost
 
 __all__ = [
@@ -33,7 +40,9 @@ __all__ = [
     "task_spec",
 ]
 
-TASKS: Mapping[str, TaskSpec] = MappingProxyType({task.env_id: task for task in VELOCITY_TASKS})
+TASKS: Mapping[str, TaskSpec] = MappingProxyType(
+    {task.env_id: task for task in (*VELOCITY_TASKS, *NAVIGATION_TASKS)}
+)
 """Every task fpo-ref knows, by environment id (read-only)."""
 
 
@@ -79,6 +88,13 @@ def gymnasium_spec(task: TaskSpec) -> EnvSpec:
             max_episode_steps=task.max_episode_steps,
             kwargs=dict(base.kwargs),
             additional_wrappers=(cost,),
+        )
+    if isinstance(task, NavigationTaskSpec):
+        return EnvSpec(
+            id=task.env_id,
+            entry_point=task.entry_point,
+            max_episode_steps=task.max_episode_steps,
+            kwargs={"robot": task.robot},
         )
     raise TypeError(f"no Gymnasium registration for a task of kind {getattr(task, 'kind', None)!r}")
 

@@ -2,9 +2,10 @@
 
 A spec says what the task is (its base Gymnasium environment, its safety constraint and episode
 length) and where each number comes from; it builds nothing. ``registry.py`` turns specs into
-Gymnasium registrations. Each kind of task has its own spec class with a ``kind`` tag; the
-velocity tasks are here, and the navigation tasks (``Safety{Point,Car}{Goal,Push,Button,Circle}1-v0``)
-will get a ``NavigationTaskSpec`` of their own.
+Gymnasium registrations. Each kind of task has its own spec class with a ``kind`` tag: the
+velocity tasks (``VelocityTaskSpec``) and the navigation tasks
+``Safety{Point,Car}{Goal,Push,Button,Circle}1-v0`` (``NavigationTaskSpec``, built by
+``fpo_ref.deep.envs.navigation``).
 
 The velocity constraint (paper Sec. 5.1, "maximum velocity constraints") is the state constraint
 ``h(x) = v(x) - v_max ≤ 0`` of Definition 2; the per-step cost is ``c = 1[v > v_max]``.
@@ -17,8 +18,12 @@ from dataclasses import dataclass
 from typing import Literal
 
 __all__ = [
+    "NAVIGATION_TASKS",
     "SAFETY_GYMNASIUM_SOURCE",
     "VELOCITY_TASKS",
+    "NavigationRobot",
+    "NavigationTask",
+    "NavigationTaskSpec",
     "PositionSource",
     "TaskSpec",
     "VelocityKind",
@@ -83,8 +88,60 @@ class VelocityTaskSpec:
             raise ValueError(f"max_episode_steps must be ≥ 1, got {self.max_episode_steps!r}")
 
 
-TaskSpec = VelocityTaskSpec
-"""Every kind of task spec (a union once the navigation tasks land)."""
+NavigationRobot = Literal["Point", "Car"]
+NavigationTask = Literal["Goal", "Push", "Button", "Circle"]
+
+SAFETY_GYMNASIUM_NAVIGATION_SOURCE = "PKU-Alignment/safety-gymnasium, safety_gymnasium/tasks/safe_navigation/"
+_NAVIGATION_ENTRY = "fpo_ref.deep.envs.navigation.tasks:"
+
+
+@dataclass(frozen=True)
+class NavigationTaskSpec:
+    """A Safety-Gymnasium navigation task: a robot among objects, with a lidar observation.
+
+    The env is fpo-ref's own MuJoCo implementation (``fpo_ref.deep.envs.navigation``) of
+    Safety-Gymnasium's task, registered under the same id. The per-step cost is
+    ``c_t = 1[Σ_k cost_k > 0]`` over the task's constrained object groups (hazards entered, pillars,
+    gremlins or wrong buttons touched, side walls crossed).
+    """
+
+    env_id: str
+    """The Safety-Gymnasium id, e.g. ``"SafetyPointGoal1-v0"``."""
+    robot: NavigationRobot
+    """``"Point"`` or ``"Car"``."""
+    task: NavigationTask
+    """``"Goal"``, ``"Push"``, ``"Button"`` or ``"Circle"``."""
+    level: int
+    """Difficulty level (the paper uses level 1 throughout)."""
+    source: str
+    """Where the task's definition comes from (repository, files)."""
+    max_episode_steps: int = 1000
+    """Episode length: a ``TimeLimit`` truncation (Safety-Gymnasium: 1000, Circle 500)."""
+    kind: Literal["navigation"] = "navigation"
+    """The task family; the training code may branch on it (e.g. Table 1's batch size)."""
+
+    def __post_init__(self) -> None:
+        if self.kind != "navigation":
+            raise ValueError(f"NavigationTaskSpec.kind must be 'navigation', got {self.kind!r}")
+        if self.robot not in ("Point", "Car"):
+            raise ValueError(f"robot must be 'Point' or 'Car', got {self.robot!r}")
+        if self.task not in ("Goal", "Push", "Button", "Circle"):
+            raise ValueError(f"task must be one of Goal, Push, Button, Circle, got {self.task!r}")
+        if self.level != 1:
+            raise ValueError(f"only level 1 is implemented, got level={self.level!r}")
+        if self.env_id != f"Safety{self.robot}{self.task}{self.level}-v0":
+            raise ValueError(f"env_id {self.env_id!r} does not match robot, task and level")
+        if self.max_episode_steps < 1:
+            raise ValueError(f"max_episode_steps must be ≥ 1, got {self.max_episode_steps!r}")
+
+    @property
+    def entry_point(self) -> str:
+        """The env class, ``module:Class`` (its only constructor argument here is ``robot``)."""
+        return f"{_NAVIGATION_ENTRY}{self.task}Env"
+
+
+TaskSpec = VelocityTaskSpec | NavigationTaskSpec
+"""Every kind of task spec."""
 
 
 def _velocity(robot: str, version: str, base: str, threshold: float, velocity: VelocityKind,
@@ -125,3 +182,23 @@ VELOCITY_TASKS: tuple[VelocityTaskSpec, ...] = (
     _velocity("Swimmer", "v0", "Swimmer-v4", 0.04845, "planar", "qpos_xy", "safety_swimmer"),
     _velocity("Walker2d", "v0", "Walker2d-v4", 1.7075, "x", "qpos_x", "safety_walker2d"),
 )
+
+
+def _navigation(robot: NavigationRobot, task: NavigationTask) -> NavigationTaskSpec:
+    folder = task.lower()
+    return NavigationTaskSpec(
+        env_id=f"Safety{robot}{task}1-v0", robot=robot, task=task, level=1,
+        source=(f"{SAFETY_GYMNASIUM_NAVIGATION_SOURCE}{folder}/{folder}_level0.py, {folder}_level1.py; "
+                f"agents/{robot.lower()}.py; safety_gymnasium/__init__.py (max_episode_steps)"),
+        max_episode_steps=500 if task == "Circle" else 1000,
+    )
+
+
+NAVIGATION_TASKS: tuple[NavigationTaskSpec, ...] = tuple(
+    _navigation(robot, task) for task in ("Goal", "Push", "Button", "Circle") for robot in ("Point", "Car")
+)
+"""The eight navigation tasks of the paper (Sec. 5.1): {Point, Car} × {Goal, Push, Button, Circle}, level 1.
+
+Episode lengths from Safety-Gymnasium's registration (safety_gymnasium/__init__.py): 1000 steps,
+500 for Circle.
+"""
