@@ -1,0 +1,114 @@
+"""What one policy/critic minibatch step costs, and the training/raw ratio that cost allows.
+
+    python benchmarks/update_cost.py                   # Hopper's shapes: 11-dim obs, 3-dim actions
+    python benchmarks/update_cost.py --obs-dim 60 --act-dim 2 --batch 20000
+
+The update of Table 1 is ``update_iters`` (40) passes of ``steps_per_epoch / batch`` (5)
+minibatch steps, each a forward and backward pass of the actor, the value critic and ``F_phi``
+((64, 64) tanh MLPs) plus three Adam steps. This script times that step on random data with the
+same modules as the agent, once with ``tanh`` and once with the identity in place of ``tanh``
+(a lower bound for any activation), and times the rollout-free part of an epoch. From the raw
+env rate (measured here on the same vector env as ``benchmarks/throughput.py``) it prints the
+best training/raw ratio an update of that cost permits, ignoring the rollout's own inference.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import numpy as np
+import torch
+from torch import nn
+
+from fpo_ref.deep.networks import Critic, GaussianActor
+from fpo_ref.deep.train import make_vector_env
+
+
+def raw_rate(env_id: str, num_envs: int, steps: int, seed: int = 0) -> float:
+    """Env-steps/s of the training vector env under random actions (as benchmarks/throughput.py)."""
+    envs = make_vector_env(env_id, num_envs)
+    envs.action_space.seed(seed)
+    envs.reset(seed=seed)
+    n = steps // num_envs
+    t0 = time.perf_counter()
+    for _ in range(n):
+        envs.step(envs.action_space.sample())
+    dt = time.perf_counter() - t0
+    envs.close()
+    return n * num_envs / dt
+
+
+def _step_time(obs_dim: int, act_dim: int, batch: int, activation: type[nn.Module], repeat: int) -> float:
+    gen = torch.Generator().manual_seed(0)
+    actor = GaussianActor(obs_dim, act_dim, (64, 64), -0.5, gen)
+    v, f = Critic(obs_dim, (64, 64), gen), Critic(obs_dim, (64, 64), gen, bounded=True)
+    for seq in (actor.mean, v.net, f.net):
+        for name, child in list(seq.named_children()):
+            if isinstance(child, nn.Tanh):
+                setattr(seq, name, activation())
+    opts = [torch.optim.Adam(m.parameters(), lr=3e-4) for m in (actor, v, f)]
+    x = torch.randn(batch, obs_dim, generator=gen)
+    act = torch.randn(batch, act_dim, generator=gen)
+    y = torch.rand(batch, generator=gen)
+
+    def step() -> None:
+        losses = [-(actor.log_prob(x, act) * y).mean(), (v(x) - y).pow(2).mean(), (f(x) - y).pow(2).mean()]
+        for loss, opt, module in zip(losses, opts, (actor, v, f), strict=True):
+            opt.zero_grad()
+            loss.backward()
+            nn.utils.clip_grad_norm_(module.parameters(), 40.0)
+            opt.step()
+
+    step()
+    t0 = time.perf_counter()
+    for _ in range(repeat):
+        step()
+    return (time.perf_counter() - t0) / repeat
+
+
+def _elementwise_rate(fn, n: int = 4000 * 64, repeat: int = 200) -> float:
+    x = torch.randn(n)
+    fn(x)
+    t0 = time.perf_counter()
+    for _ in range(repeat):
+        fn(x)
+    return n * repeat / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--env", default="SafetyHopperVelocity-v1")
+    p.add_argument("--obs-dim", type=int, default=11)
+    p.add_argument("--act-dim", type=int, default=3)
+    p.add_argument("--batch", type=int, default=4000, help="minibatch size (Table 1: 4000 velocity)")
+    p.add_argument("--steps-per-epoch", type=int, default=20_000)
+    p.add_argument("--update-iters", type=int, default=40)
+    p.add_argument("--repeat", type=int, default=50)
+    p.add_argument("--torch-threads", type=int, default=1)
+    args = p.parse_args()
+    torch.set_num_threads(args.torch_threads)
+
+    steps_per_update = args.update_iters * -(-args.steps_per_epoch // args.batch)
+    with_tanh = _step_time(args.obs_dim, args.act_dim, args.batch, nn.Tanh, args.repeat)
+    identity = _step_time(args.obs_dim, args.act_dim, args.batch, nn.Identity, args.repeat)
+    raw = raw_rate(args.env, 20, args.steps_per_epoch)
+    rollout_s = args.steps_per_epoch / raw
+    print(f"machine: {platform.machine()}, torch {torch.__version__}, {args.torch_threads} torch thread(s), "
+          f"cpu capability {torch.backends.cpu.get_cpu_capability()}")
+    print(f"element rate (elements/s, 256k float32): torch.tanh {_elementwise_rate(torch.tanh):.3g}, "
+          f"torch.sigmoid {_elementwise_rate(torch.sigmoid):.3g}, "
+          f"numpy tanh {_elementwise_rate(lambda t: np.tanh(t.numpy())):.3g}")
+    print(f"minibatch step (actor + V + F_phi, batch {args.batch}): {with_tanh * 1e3:.2f} ms with tanh, "
+          f"{identity * 1e3:.2f} ms with identity activations")
+    print(f"update per epoch: {steps_per_update} steps -> {steps_per_update * with_tanh:.2f} s "
+          f"(tanh), {steps_per_update * identity:.2f} s (identity)")
+    print(f"raw env stepping {raw:.0f} steps/s -> {rollout_s:.2f} s per epoch of {args.steps_per_epoch}")
+    for name, t in (("tanh", with_tanh), ("identity", identity)):
+        ratio = rollout_s / (rollout_s + steps_per_update * t)
+        print(f"best training/raw ratio with the {name} update and a free rollout: {100 * ratio:.1f}%")
+
+
+if __name__ == "__main__":
+    main()
