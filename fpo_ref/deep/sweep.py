@@ -22,9 +22,10 @@ appended to ``RUN/train.log``.
 
 State of a run folder, decided before anything is started (:func:`inspect_run`):
 
-* ``config.json`` is compared with the resolved config the sweep asks for (every field except
-  ``run.progress``, which only changes what is printed). Any difference is an error: the sweep lists
-  the differences and starts nothing, so results of two configurations are never mixed;
+* ``config.json`` (and the checkpoint's copy of the config) is compared with the resolved config
+  the sweep asks for, every field except ``run.progress`` and ``run.run_dir`` (:data:`IGNORED_FIELDS`).
+  Any difference is an error: the sweep lists the differences and starts nothing, so results of two
+  configurations are never mixed;
 * *fresh*: no ``checkpoint.pt`` (the folder is missing, or a run died before its first checkpoint);
   the run starts from scratch;
 * *complete*: the checkpoint's epoch counter says the last epoch, ``ceil(total_steps /
@@ -94,8 +95,10 @@ TRAIN_MODULE = "fpo_ref.deep.train"
 LOG_NAME = "train.log"
 LOCK_NAME = ".sweep.lock"
 STOP_NAME = ".sweep.stop"
-#: Config fields that do not change a run's results and may differ between a folder and the sweep.
-IGNORED_FIELDS = frozenset({("run", "progress")})
+#: Config fields that do not change a run's results and may differ between a folder and the sweep:
+#: what is printed, and the folder's own path (a run trained as ``runs/...`` from another directory
+#: is the same run; ``train --resume`` continues it where it is).
+IGNORED_FIELDS = frozenset({("run", "progress"), ("run", "run_dir")})
 #: Train flags the sweep sets itself; passing them through would contradict the run folder's name.
 RESERVED_FLAGS = frozenset({"--env", "--algo", "--seed", "--total-steps", "--run-dir", "--resume"})
 #: Seconds a train process has to exit after SIGINT before it is killed.
@@ -503,8 +506,8 @@ class Sweep:
                 continue
             if state.kind == "complete":
                 self.states[spec.name] = "done"
-            else:
-                self.states[spec.name] = "busy" if lock_held(spec.run_dir) else "pending"
+            else:  # a locked run is running in another process (another sweep, or its orphan)
+                self.states[spec.name] = "running" if lock_held(spec.run_dir) else "pending"
                 todo.append(spec)
         if errors:
             raise RunMismatch("\n".join(errors) + "\n(use another --out or --tag, or move those folders)")

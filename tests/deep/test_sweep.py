@@ -111,7 +111,8 @@ def test_sweep_skips_complete_resumes_interrupted_and_reports_failed_runs(tmp_pa
     complete, interrupted = out / ENV / "ppo-seed0", out / ENV / "fpo-seed0"
     # A complete run, trained directly.
     assert train_mod.main(_train_argv(complete, "ppo", 0)) == 0
-    # An interrupted run: Ctrl-C in the rollout of its second epoch leaves the checkpoint of epoch 0.
+    # An interrupted run, started with a relative --run-dir (from tmp_path): Ctrl-C in the rollout of
+    # its second epoch leaves the checkpoint of epoch 0.
     real_collect, calls = train_mod.collect, []
 
     def collect_then_interrupt(*args, **kwargs):
@@ -121,7 +122,7 @@ def test_sweep_skips_complete_resumes_interrupted_and_reports_failed_runs(tmp_pa
         return real_collect(*args, **kwargs)
 
     monkeypatch.setattr(train_mod, "collect", collect_then_interrupt)
-    assert train_mod.main(_train_argv(interrupted, "fpo", 0)) == 130
+    assert train_mod.main(_train_argv(interrupted.relative_to(tmp_path.resolve()), "fpo", 0)) == 130
     monkeypatch.setattr(train_mod, "collect", real_collect)
     assert _ckpt_epoch(interrupted) == 0 and _epochs(interrupted) == [0]
     first_row = _rows(interrupted)[0]  # a resumed run keeps it (and its wall-clock time); a restart not
