@@ -46,9 +46,11 @@ name. Ray is an optional extra: ``pip install 'fpo-ref[ray]'``.
 
 Progress view: a line when a run starts or ends, and every ``--refresh`` seconds a table with the
 counts of runs done / running / failed / pending and, per run, its environment steps and the last
-epoch's mean episode return and cost (from its ``progress.csv``). Ctrl-C (or SIGTERM) stops every
-run cleanly (SIGINT to each train process, which keeps its last checkpoint); run the same command
-again to continue. A failed run is reported with the tail of its log and the other runs go on.
+epoch's mean episode return and cost (from its ``progress.csv``); in grids of more than 40 runs the
+periodic table lists only the runs under way, failed or stopped, and the final one lists all.
+Ctrl-C (or SIGTERM) stops every run cleanly (SIGINT to each train process, which keeps its last
+checkpoint); run the same command again to continue. A failed run is reported with the tail of its
+log and the other runs go on.
 
 Exit status: 0 when every run of the grid is complete, 1 when a run failed or was busy, 2 for a bad
 command line or a config mismatch, 130 when interrupted.
@@ -105,6 +107,8 @@ RESERVED_FLAGS = frozenset({"--env", "--algo", "--seed", "--total-steps", "--run
 STOP_GRACE_S = 30.0
 #: Seconds to retry taking a run's lock (the progress view probes it for an instant).
 LOCK_RETRY_S = 3.0
+#: Grids up to this many runs list every run in each periodic progress table.
+FULL_VIEW_RUNS = 40
 #: Lines of a failed run's log that are printed.
 LOG_TAIL_LINES = 25
 _TAG = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.]*(-[A-Za-z0-9_.]+)*$")
@@ -452,8 +456,10 @@ def _fmt(value: str | None) -> str:
     return "-" if math.isnan(x) else f"{x:.2f}"
 
 
-def progress_view(specs: Sequence[RunSpec], states: dict[str, str], total: dict[str, int], title: str) -> str:
-    """The progress table: counts by state, then one line per run (steps, last return and cost)."""
+def progress_view(specs: Sequence[RunSpec], states: dict[str, str], total: dict[str, int], title: str,
+                  full: bool = True) -> str:
+    """The progress table: counts by state, then one line per run (steps, last return and cost);
+    with ``full=False`` only the runs that are neither done nor pending."""
     counts: dict[str, int] = {}
     for spec in specs:
         counts[states[spec.name]] = counts.get(states[spec.name], 0) + 1
@@ -463,6 +469,8 @@ def progress_view(specs: Sequence[RunSpec], states: dict[str, str], total: dict[
     lines = [f"[{time.strftime('%H:%M:%S')}] {title}: {head} (of {len(specs)})",
              f"  {'run':<{width}}  {'state':<8} {'steps':>17} {'return':>10} {'cost':>8}"]
     for spec in specs:
+        if not full and states[spec.name] in ("done", "pending"):
+            continue
         row = last_progress(spec.run_dir)
         steps = f"{row['env_steps'] if row else 0}/{total[spec.name]}"
         lines.append(f"  {spec.name:<{width}}  {states[spec.name]:<8} {steps:>17} "
@@ -517,10 +525,13 @@ class Sweep:
         print(text, file=self.out, flush=True)
 
     def view(self, force: bool = False) -> None:
+        """The progress table every ``refresh_s`` seconds (or now, in full, with ``force``); a grid of
+        more than :data:`FULL_VIEW_RUNS` runs lists only its running, failed and stopped runs then."""
         now = time.monotonic()
         if force or now - self._last_view >= self.refresh_s:
             self._last_view = now
-            self.say(progress_view(self.specs, self.states, self.total, self.title))
+            full = force or len(self.specs) <= FULL_VIEW_RUNS
+            self.say(progress_view(self.specs, self.states, self.total, self.title, full))
 
     def _started(self, spec: RunSpec, state: RunState) -> None:
         self.states[spec.name] = "running"
@@ -644,7 +655,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS, help="algorithms")
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4], help="seeds (the paper: 5)")
     p.add_argument("--total-steps", type=int, default=None,
-                   help="environment steps per run (default: train's, Table 1's 10M)")
+                   help="environment steps per run (None: train's default, Table 1's 10M)")
     p.add_argument("--out", type=Path, default=Path("runs"), help="sweep folder DIR")
     p.add_argument("--tag", default=None, help="ablation variant name: folders <algo>-<tag>-seed<N>")
     p.add_argument("--train-args", default="",

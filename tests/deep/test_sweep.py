@@ -68,6 +68,13 @@ def test_grid_layout_and_tagged_variants(tmp_path):
     assert argv[-2:] == ["--feasibility", "cvf"] and "--torch-threads" in argv
     plain = sweep.build_grid([ENV], ["ppo_lag"], [3], tmp_path, None)
     assert plain[0].run_dir.name == "ppo_lag-seed3" and "--total-steps" not in plain[0].train_argv()
+    states = dict(zip(names, ["done", "running", "pending", "failed"], strict=True))
+    total = dict.fromkeys(names, 1000)
+    full = sweep.progress_view(grid, states, total, "t").splitlines()
+    assert "done 1  running 1  failed 1  pending 1 (of 4)" in full[0] and len(full) == 2 + 4
+    short = sweep.progress_view(grid, states, total, "t", full=False).splitlines()
+    assert [line.split()[0] for line in short[2:]] == [names[1], names[3]]  # running and failed only
+    assert "0/1000" in short[2] and short[2].split()[-2:] == ["-", "-"]  # no progress.csv yet
 
 
 @pytest.mark.parametrize(("extra", "message"), [
