@@ -1,15 +1,23 @@
-"""Evaluate a trained run: ``python -m fpo_ref.deep.evaluate DIR --episodes N``.
+"""Evaluate a trained run: ``python -m fpo_ref.deep.evaluate DIR --episodes N [--video]``.
 
 Loads ``DIR/checkpoint.pt`` and its ``config.json``, runs ``N`` episodes with deterministic
 actions (the Gaussian's mean) and ``N`` with stochastic ones (sampled), and prints the mean and
 standard deviation of the episode return and cost for each. Observations are normalised with the
 checkpoint's frozen statistics.
+
+``--video`` also renders one deterministic episode offscreen and writes it to ``DIR/video.mp4``
+(when an ffmpeg writer for imageio is installed) or ``DIR/video.gif`` (Pillow; every k-th frame, at
+most 300 frames). Offscreen rendering needs an OpenGL backend; on a machine without a display
+``MUJOCO_GL=egl`` is set unless ``MUJOCO_GL`` is already set. Navigation tasks are filmed from
+the ``fixedfar`` camera, which sees the whole arena.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
 from pathlib import Path
 
@@ -20,7 +28,10 @@ from fpo_ref.deep.agent import Agent
 from fpo_ref.deep.checkpoint import load_checkpoint
 from fpo_ref.deep.config import ConfigError, config_from_dict, resolve
 
-__all__ = ["evaluate", "main"]
+__all__ = ["evaluate", "main", "record_video"]
+
+GIF_MAX_FRAMES = 300
+"""A GIF keeps at most this many frames (every k-th step), which bounds its size and memory."""
 
 
 def evaluate(run_dir: Path, episodes: int, seed: int = 12345) -> dict[str, dict[str, float]]:
@@ -62,15 +73,109 @@ def evaluate(run_dir: Path, episodes: int, seed: int = 12345) -> dict[str, dict[
     return results
 
 
+def _load_agent(run_dir: Path):
+    cfg = resolve(config_from_dict(json.loads((Path(run_dir) / "config.json").read_text(encoding="utf-8"))))
+    ckpt = load_checkpoint(Path(run_dir))
+    return cfg, ckpt
+
+
+def record_video(run_dir: Path, path: Path | None = None, seed: int = 12345, max_steps: int | None = None,
+                 width: int = 256, height: int = 256) -> Path:
+    """Render one deterministic episode of the run's policy offscreen and write it as mp4 or gif.
+
+    ``path`` defaults to ``run_dir/video.mp4`` when imageio has an ffmpeg writer
+    (``imageio[ffmpeg]``), else ``run_dir/video.gif`` (Pillow, every k-th frame so that at most
+    :data:`GIF_MAX_FRAMES` are kept). An explicit ``path`` ending in ``.gif`` always gives a gif.
+    ``max_steps`` cuts the episode short. Returns the path written.
+    """
+    from fpo_ref.deep.envs import make_env, task_spec
+
+    cfg, ckpt = _load_agent(run_dir)
+    kwargs = {"render_mode": "rgb_array", "width": width, "height": height}
+    if task_spec(cfg.run.env).kind == "navigation":
+        kwargs["camera_name"] = "fixedfar"
+    env = make_env(cfg.run.env, **kwargs)
+    agent = Agent(env.observation_space.shape[0], env.action_space.shape[0], cfg,
+                  torch.Generator().manual_seed(0))
+    agent.load_state_dict(ckpt["agent"]["model"])
+    agent.eval()
+    steps = env.spec.max_episode_steps if max_steps is None else min(max_steps, env.spec.max_episode_steps)
+    try:
+        import imageio_ffmpeg  # noqa: F401  (only to learn whether imageio can write mp4)
+        mp4 = True
+    except ImportError:
+        mp4 = False
+    if path is None:
+        path = Path(run_dir) / ("video.mp4" if mp4 else "video.gif")
+    path = Path(path)
+    gif = path.suffix.lower() == ".gif" or not mp4
+    if gif and path.suffix.lower() != ".gif":
+        path = path.with_suffix(".gif")
+    fps = float(env.metadata.get("render_fps", 30))
+    stride = max(1, math.ceil((steps + 1) / GIF_MAX_FRAMES)) if gif else 1
+    low, high = env.action_space.low, env.action_space.high
+    frames = []
+    writer = None
+    try:
+        if not gif:
+            import imageio.v2 as imageio
+
+            writer = imageio.get_writer(path, fps=fps)
+        raw, _ = env.reset(seed=seed)
+        for t in range(steps + 1):
+            if t % stride == 0:
+                frame = env.render()
+                if writer is not None:
+                    writer.append_data(frame)
+                else:
+                    from PIL import Image
+
+                    frames.append(Image.fromarray(frame).quantize(colors=255))
+            if t == steps:
+                break
+            with torch.no_grad():
+                act = agent.actor.distribution(agent.observe(raw[None], update=False)).mean
+            raw, _, term, trunc, _ = env.step(np.clip(act[0].numpy(), low, high))
+            if term or trunc:
+                frame = env.render()
+                if writer is not None:
+                    writer.append_data(frame)
+                break
+    finally:
+        if writer is not None:
+            writer.close()
+        env.close()
+    if gif:
+        frames[0].save(path, save_all=True, append_images=frames[1:], duration=round(1000 * stride / fps),
+                       loop=0)
+    return path
+
+
+def _default_gl() -> None:
+    """Offscreen rendering without a display: pick EGL unless the user chose a backend."""
+    if "MUJOCO_GL" not in os.environ and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        os.environ["MUJOCO_GL"] = "egl"
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m fpo_ref.deep.evaluate", description=__doc__.split("\n")[0])
     p.add_argument("run_dir", type=Path, help="run folder with checkpoint.pt and config.json")
     p.add_argument("--episodes", type=int, default=10, help="episodes per mode (default 10)")
     p.add_argument("--seed", type=int, default=12345, help="seed of the evaluation episodes")
+    p.add_argument("--video", action="store_true",
+                   help="also render one deterministic episode to DIR/video.mp4 (or .gif without ffmpeg)")
+    p.add_argument("--video-path", type=Path, default=None, help="where to write the video (.mp4 or .gif)")
+    p.add_argument("--video-steps", type=int, default=None,
+                   help="cut the filmed episode after this many steps")
     args = p.parse_args(argv)
     if args.episodes < 1:
         print("error: --episodes must be at least 1", file=sys.stderr)
         return 2
+    if args.video_steps is not None and args.video_steps < 1:
+        print("error: --video-steps must be at least 1", file=sys.stderr)
+        return 2
+    if args.video:
+        _default_gl()
     try:
         res = evaluate(args.run_dir, args.episodes, args.seed)
     except (FileNotFoundError, ConfigError) as exc:
@@ -80,6 +185,13 @@ def main(argv: list[str] | None = None) -> int:
     for mode, r in res.items():
         print(f"{mode:<14} {r['return_mean']:>11.2f} ± {r['return_std']:<8.2f} "
               f"{r['cost_mean']:>9.2f} ± {r['cost_std']:<6.2f}")
+    if args.video:
+        try:
+            written = record_video(args.run_dir, args.video_path, args.seed, args.video_steps)
+        except RuntimeError as exc:  # no OpenGL backend
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
+        print(f"video: {written}")
     return 0
 
 

@@ -692,7 +692,7 @@ def test_bad_input_raises_clear_errors():
     env.close()
 
 
-def test_train_cli_smoke_run_on_point_goal(tmp_path):
+def test_train_and_evaluate_cli_smoke_run_on_point_goal(tmp_path):
     run_dir = tmp_path / "run"
     cmd = [sys.executable, "-m", "fpo_ref.deep.train", "--env", "SafetyPointGoal1-v0", "--total-steps", "200",
            "--num-envs", "2", "--steps-per-epoch", "100", "--batch-size", "100", "--update-iters", "1",
@@ -705,6 +705,22 @@ def test_train_cli_smoke_run_on_point_goal(tmp_path):
     assert config["run"]["env"] == "SafetyPointGoal1-v0" and config["ppo"]["actor_lr"] == 1e-4
     rows = (run_dir / "progress.csv").read_text().strip().splitlines()
     assert len(rows) == 3  # header + 2 epochs
+    # evaluate --video films one deterministic episode (a gif without an ffmpeg writer).
+    cmd = [sys.executable, "-m", "fpo_ref.deep.evaluate", str(run_dir), "--episodes", "1", "--video",
+           "--video-steps", "20"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=tmp_path,
+                          env={**os.environ, "PYTHONPATH": os.getcwd()})
+    if proc.returncode == 1 and "OpenGL" in proc.stderr:
+        pytest.skip(f"no OpenGL backend for offscreen rendering here: {proc.stderr[-300:]}")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    videos = sorted(run_dir.glob("video.*"))
+    assert [v.suffix for v in videos] in ([".gif"], [".mp4"]) and videos[0].stat().st_size > 1000
+    assert f"video: {videos[0]}" in proc.stdout
+    if videos[0].suffix == ".gif":
+        from PIL import Image
+
+        with Image.open(videos[0]) as gif:
+            assert gif.n_frames == 21 and gif.size == (256, 256)  # the reset frame and 20 steps
 
 
 _RENDER_SCRIPT = """

@@ -568,7 +568,10 @@ class NavigationEnv(gymnasium.Env):
                     "offscreen rendering needs an OpenGL backend; set MUJOCO_GL=egl (or osmesa) "
                     f"before MuJoCo is imported ({type(exc).__name__}: {exc})"
                 ) from exc
-        self._renderer.update_scene(self.data, camera=self._camera)
+            # Every geom group visible, as Safety-Gymnasium's render (vopt.geomgroup[:] = 1).
+            self._scene_option = mujoco.MjvOption()
+            self._scene_option.geomgroup[:] = 1
+        self._renderer.update_scene(self.data, camera=self._camera, scene_option=self._scene_option)
         return self._renderer.render()
 
     def close(self) -> None:
