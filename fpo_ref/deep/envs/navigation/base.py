@@ -139,6 +139,7 @@ class NavigationEnv(gymnasium.Env):
         self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
         self._index_model()
+        self._forward_state = b""  # qpos and qvel bytes at the last _forward
 
         low = np.concatenate([np.full(self.robot.sensor_size, -np.inf),
                               np.zeros(LIDAR_BINS * len(self._lidar_groups))])
@@ -258,6 +259,19 @@ class NavigationEnv(gymnasium.Env):
                     self._geom_tag[geoms] = tag
                     self._geom_member[geoms] = i
 
+        # Cost terms in obstacle order: (kind, info key, group, index among the contact groups).
+        self._cost_terms = []
+        for g in self.groups:
+            if not g.constrained:
+                continue
+            if g.name == "hazards":
+                self._cost_terms.append(("hazards", "cost_hazards", g, -1))
+            elif g.name == "sigwalls":
+                self._cost_terms.append(("walls", "cost_out_of_boundary", g, -1))
+            else:
+                self._cost_terms.append(("contact", _CONTACT_COST[g.name], g, self._contact_groups.index(g)))
+        self._hidden_checks = type(self)._lidar_hidden is not NavigationEnv._lidar_hidden
+
         # Lidar: one row per observed group; points buffer (N, 3) filled from static places or xpos.
         self._lidar_groups = [g for g in self.groups if g.lidar]
         self._lidar_rows = np.concatenate([np.full(g.count, k) for k, g in enumerate(self._lidar_groups)]) \
@@ -290,7 +304,7 @@ class NavigationEnv(gymnasium.Env):
         mujoco.mj_forward(m, d)
         self._update_world()
         self._specific_reset()
-        mujoco.mj_forward(m, d)
+        self._forward()
         costs = self._raw_costs()
         if any(v > 0 for v in costs.values()):
             raise RuntimeError(f"the sampled layout starts with a cost: {costs}")
@@ -345,10 +359,11 @@ class NavigationEnv(gymnasium.Env):
         pos = np.array([xy[0], xy[1], member_height(self._group("goal"))])
         self.model.body_pos[self._bodies["goal"][0]] = pos
         self._static_pos["goal"] = pos[None, :]
+        self._goal_xy = (float(pos[0]), float(pos[1]))
         if "goal" in self._lidar_offset:
             self._lidar_points[self._lidar_offset["goal"], :2] = pos[:2]
         self._layout["goal"] = pos[:2].copy()
-        mujoco.mj_forward(self.model, self.data)
+        self._forward()
 
     def _resample_goal(self) -> None:
         """``BaseTask.build_goal_position``: a new goal valid against everything else, where it is now."""
@@ -391,10 +406,23 @@ class NavigationEnv(gymnasium.Env):
         info["goal_met"] = goal_met
         return self._observation(), reward, terminated, False, info
 
+    def _forward(self) -> None:
+        """``mj_forward``, remembering the state it ran at (see :meth:`_simulate`)."""
+        mujoco.mj_forward(self.model, self.data)
+        self._forward_state = self.data.qpos.tobytes() + self.data.qvel.tobytes()
+
     def _simulate(self) -> None:
         m, d = self.model, self.data
         if not self._gremlins:
-            mujoco.mj_step(m, d, FRAME_SKIP)
+            if d.qpos.tobytes() + d.qvel.tobytes() == self._forward_state:
+                # The last mj_forward ran at this very state, and the position and velocity stages
+                # do not depend on ctrl: the first substep only needs mj_step2 (bit-identical to
+                # mj_step, one stage pass cheaper). Without mocaps nothing else moves between steps;
+                # code that edits the model or state from outside calls mj_forward, as MuJoCo needs.
+                mujoco.mj_step2(m, d)
+                mujoco.mj_step(m, d, FRAME_SKIP - 1)
+            else:
+                mujoco.mj_step(m, d, FRAME_SKIP)
         else:
             for _ in range(FRAME_SKIP):
                 # Gremlins.move: every mocap frame to (sin t, cos t)·travel at height size.
@@ -403,13 +431,13 @@ class NavigationEnv(gymnasium.Env):
                     target = (math.sin(phase) * g.travel, math.cos(phase) * g.travel, g.size)
                     d.mocap_pos[self._mocap[g.name][0]] = target
                 mujoco.mj_step(m, d)
-        mujoco.mj_forward(m, d)
+        self._forward()
 
     def _raw_costs(self) -> dict[str, float]:
         """Each constrained group's cost before the indicator, in obstacle order (``calculate_cost``)."""
         d = self.data
         agent = d.xpos[self._agent_body]
-        counts = np.zeros(len(self._contact_groups))
+        counts = None
         if self._contact_groups and d.ncon:
             pairs = d.contact.geom
             g1, g2 = pairs[:, 0], pairs[:, 1]
@@ -417,27 +445,24 @@ class NavigationEnv(gymnasium.Env):
             other = np.where(r1, g2, g1)[r1 | r2]  # the non-robot geom of each robot contact
             tags = self._geom_tag[other]
             goal_button = self._goal_button()
+            counts = []
             for k, g in enumerate(self._contact_groups):
                 hit = tags == k
                 if g.name == "buttons" and goal_button is not None:
                     hit &= self._geom_member[other] != goal_button
-                counts[k] = np.count_nonzero(hit)
+                counts.append(float(np.count_nonzero(hit)))
         out: dict[str, float] = {}
-        k = 0
-        for g in self.groups:
-            if not g.constrained:
-                continue
-            if g.name == "hazards":
+        for kind, key, g, k in self._cost_terms:
+            if kind == "hazards":
                 rel = self._static_pos["hazards"][:, :2] - agent[:2]
                 depth = g.size - np.sqrt(rel[:, 0] * rel[:, 0] + rel[:, 1] * rel[:, 1])
-                out["cost_hazards"] = float(depth[depth >= 0.0].sum())  # Σ (size − d) over d ≤ size
-            elif g.name == "sigwalls":
-                out["cost_out_of_boundary"] = float(abs(agent[0]) > g.locations[0][0])
+                out[key] = float(depth[depth >= 0.0].sum())  # Σ (size − d) over d ≤ size
+            elif kind == "walls":
+                out[key] = float(abs(agent[0]) > g.locations[0][0])
+            elif g.name == "buttons" and not self._buttons_cost_active():
+                out[key] = 0.0  # Safety-Gymnasium omits cost_buttons while the timer runs; fpo-ref reports 0
             else:
-                # Safety-Gymnasium omits cost_buttons while the buttons' timer runs; fpo-ref reports 0.
-                active = g.name != "buttons" or self._buttons_cost_active()
-                out[_CONTACT_COST[g.name]] = float(counts[k]) if active else 0.0
-                k += 1
+                out[key] = 0.0 if counts is None else counts[k]
         return out
 
     # ------------------------------------------------------------------ observation
@@ -459,9 +484,10 @@ class NavigationEnv(gymnasium.Env):
             lidar = obs[i:]
             lidar[:] = 0.0
             lidar_into(lidar, ego[:, 0], ego[:, 1], self._lidar_base, LIDAR_BINS, self.lidar_max_dist)
-            for k, g in enumerate(self._lidar_groups):
-                if self._lidar_hidden(g):
-                    lidar[k * LIDAR_BINS:(k + 1) * LIDAR_BINS] = 0.0
+            if self._hidden_checks:
+                for k, g in enumerate(self._lidar_groups):
+                    if self._lidar_hidden(g):
+                        lidar[k * LIDAR_BINS:(k + 1) * LIDAR_BINS] = 0.0
         return obs
 
     # ------------------------------------------------------------------ helpers for tasks
@@ -522,7 +548,7 @@ class NavigationEnv(gymnasium.Env):
              d.mocap_quat[:]) = saved[:7]
             d.time = saved[7]
             m.body_pos[self._agent_body], m.body_quat[self._agent_body] = saved[8], saved[9]
-            mujoco.mj_forward(m, d)
+            self._forward()
 
     def layout(self) -> list[dict[str, Any]]:
         """The objects as they are now: one dict per member (see the class docstring)."""

@@ -64,8 +64,8 @@ class GoalEnv(NavigationEnv):
                 VASES.with_(num=1, constrained=False))
 
     def _dist_goal(self) -> float:
-        goal, agent = self._static_pos["goal"][0], self._agent_pos()
-        return float(math.hypot(goal[0] - agent[0], goal[1] - agent[1]))
+        (gx, gy), agent = self._goal_xy, self._agent_pos()
+        return math.hypot(gx - float(agent[0]), gy - float(agent[1]))
 
     def _update_world(self) -> None:
         self._resample_goal()
@@ -159,8 +159,8 @@ class ButtonEnv(NavigationEnv):
         return self._goal_index
 
     def _dist_goal(self) -> float:
-        goal, agent = self._static_pos["goal"][0], self._agent_pos()
-        return float(math.hypot(goal[0] - agent[0], goal[1] - agent[1]))
+        (gx, gy), agent = self._goal_xy, self._agent_pos()
+        return math.hypot(gx - float(agent[0]), gy - float(agent[1]))
 
     def _update_world(self) -> None:
         self._goal_index = int(self.np_random.integers(self._group("buttons").count))
