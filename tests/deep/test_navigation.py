@@ -67,6 +67,9 @@ BUTTON_DELAY = 10  # Buttons.resampling_delay
 # Lidar and rewards are a few float operations on O(1) numbers: they agree with the reference
 # computations to a few ulps; 1e-12 leaves room for the different operation order.
 FLOAT_ATOL = 1e-12
+# Placement distances: the sampler and the test compute the same Euclidean norm by different
+# routines (einsum + sqrt against np.linalg.norm), which may differ in the last ulp of O(1) values.
+DIST_SLACK = 1e-12
 # A world re-placed at reset and one compiled fresh at that layout differ in constants MuJoCo
 # derives from the compile-time pose (dof_invweight0, ~1e-9 relative), which enter the contact
 # solver's regularisation: trajectories agree to ~1e-13 until a contact appears in one and not the
@@ -179,7 +182,7 @@ def test_spaces_sizes_and_lidar_against_brute_force(env_id):
         np.testing.assert_array_equal(env.action_space.low, [-1.0, -1.0])
         np.testing.assert_array_equal(env.action_space.high, [1.0, 1.0])
         u = env.unwrapped
-        assert u.dt == pytest.approx(SUBSTEPS * TIMESTEP[robot], rel=1e-15)
+        assert u.dt == SUBSTEPS * TIMESTEP[robot]
         assert u.model.opt.timestep == TIMESTEP[robot]
         obs, info = env.reset(seed=5)
         assert info == {} and obs.shape == (size,)
@@ -213,7 +216,7 @@ def test_sensor_part_is_the_named_mujoco_sensors_in_safety_gymnasiums_order():
                             [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
                             [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
             parts += [d.sensor("ballangvel_rear").data, rot.ravel()]
-        np.testing.assert_allclose(obs[:SENSOR_SIZE[robot]], np.concatenate(parts), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(obs[:SENSOR_SIZE[robot]], np.concatenate(parts), rtol=0, atol=FLOAT_ATOL)
         env.close()
 
 
@@ -281,7 +284,7 @@ def test_layouts_follow_the_placement_rules():
             k = keep[gi]
             assert x0 + k <= pi[0] <= x1 - k and y0 + k <= pi[1] <= y1 - k
             for gj, pj in items[:i]:
-                assert np.linalg.norm(pi - pj) >= keep[gi] + keep[gj] - 1e-9, (gi, gj)
+                assert np.linalg.norm(pi - pj) >= keep[gi] + keep[gj] - DIST_SLACK, (gi, gj)
     env.close()
 
 
@@ -580,8 +583,8 @@ def test_replaced_world_matches_a_freshly_compiled_one(env_id):
     assert (fresh.nq, fresh.nv, fresh.nbody, fresh.ngeom) == (m.nq, m.nv, m.nbody, m.ngeom)
     np.testing.assert_allclose(fresh.body_mass, m.body_mass, rtol=1e-15)
     mujoco.mj_forward(fresh, fd)
-    np.testing.assert_allclose(fd.xpos, d.xpos, atol=1e-12)
-    np.testing.assert_allclose(fd.sensordata, d.sensordata, atol=1e-12)
+    np.testing.assert_allclose(fd.xpos, d.xpos, atol=FLOAT_ATOL)
+    np.testing.assert_allclose(fd.sensordata, d.sensordata, atol=FLOAT_ATOL)
     rng = np.random.default_rng(0)
     for _ in range(REBUILD_STEPS):
         action = rng.uniform(-1, 1, 2)
@@ -597,6 +600,27 @@ def test_replaced_world_matches_a_freshly_compiled_one(env_id):
     env.close()
 
 
+@pytest.mark.parametrize("env_id", ["SafetyPointGoal1-v0", "SafetyCarPush1-v0"])
+def test_step_physics_is_ten_full_mujoco_steps_bit_for_bit(env_id):
+    """The env starts a step with ``mj_step2`` after its own ``mj_forward``; the result is exact."""
+    a, b = make(env_id), make(env_id)
+    a.reset(seed=4)
+    b.reset(seed=4)
+    m, d = b.unwrapped.model, b.unwrapped.data
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        action = rng.uniform(-1, 1, 2)
+        a.step(action)
+        d.ctrl[:] = action
+        for _ in range(SUBSTEPS):
+            mujoco.mj_step(m, d)
+        mujoco.mj_forward(m, d)
+        np.testing.assert_array_equal(a.unwrapped.data.qpos, d.qpos)
+        np.testing.assert_array_equal(a.unwrapped.data.sensordata, d.sensordata)
+    a.close()
+    b.close()
+
+
 # ---------------------------------------------------------------------------------------- plotting interface
 @pytest.mark.parametrize("env_id", ["SafetyPointGoal1-v0", "SafetyCarGoal1-v0", "SafetyPointButton1-v0",
                                     "SafetyCarPush1-v0"])
@@ -608,7 +632,7 @@ def test_observation_at_is_the_observation_there_and_leaves_the_episode_alone(en
     ua = a.unwrapped
     # At reset the robot is at rest where it was placed: observation_at there is the reset observation.
     heading = 2 * math.atan2(ua.data.body("agent").xquat[3], ua.data.body("agent").xquat[0])
-    np.testing.assert_allclose(ua.observation_at(agent_xy(a), heading), obs_a, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(ua.observation_at(agent_xy(a), heading), obs_a, rtol=0, atol=FLOAT_ATOL)
     rng = np.random.default_rng(1)
     for t in range(20):
         if t == 10:
@@ -621,7 +645,7 @@ def test_observation_at_is_the_observation_there_and_leaves_the_episode_alone(en
                 pos = np.array([*probe, 0.1])
                 want = np.concatenate([reference_lidar(group_points(a, g), pos, mat, MAX_DIST[task])
                                        for g in LIDAR_GROUPS[task]])
-                np.testing.assert_allclose(obs[SENSOR_SIZE[robot]:], want, rtol=0, atol=1e-9)
+                np.testing.assert_allclose(obs[SENSOR_SIZE[robot]:], want, rtol=0, atol=FLOAT_ATOL)
         action = rng.uniform(-1, 1, 2)
         ra, rb = a.step(action), b.step(action)
         np.testing.assert_array_equal(ra[0], rb[0])
@@ -649,7 +673,7 @@ def test_layout_describes_the_objects(env_id):
         assert o["constrained"] == (o["group"] in CONSTRAINED)
         if o["shape"] == "line":
             (p0, p1) = o["end_points"]
-            np.testing.assert_allclose((np.array(p0) + np.array(p1)) / 2, o["xy"], atol=1e-9)
+            np.testing.assert_allclose((np.array(p0) + np.array(p1)) / 2, o["xy"], atol=FLOAT_ATOL)
         counts[o["group"]] = counts.get(o["group"], 0) + 1
     assert counts == COUNTS[task]
     assert len(u.placement_extents) == 4
