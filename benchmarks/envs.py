@@ -20,6 +20,7 @@ import argparse
 import os
 import platform
 import statistics
+import tempfile
 import time
 
 import gymnasium
@@ -71,10 +72,12 @@ def main() -> None:
     p.add_argument("--only", nargs="*", default=None, help="task ids (default: all fourteen)")
     args = p.parse_args()
     ids = args.only or NAVIGATION + VELOCITY
+    os.chdir(tempfile.mkdtemp())  # MuJoCo logs a deprecation notice on half_cheetah.xml to ./MUJOCO_LOG.TXT
     print(f"machine: {platform.machine()}, {cpu_name()}, {os.cpu_count()} cores; python "
           f"{platform.python_version()}, mujoco {mujoco.__version__}, gymnasium {gymnasium.__version__}, "
           f"numpy {np.__version__}")
-    print(f"single env, random actions, resets included; {args.steps} steps x {args.repeats} runs per task")
+    print(f"single env, random actions, resets included; {args.steps} steps x {args.repeats} runs per task; "
+          f"load average at start {os.getloadavg()[0]:.2f}")
     print(f"{'task':<30} {'best':>9} {'median':>9}  {'resets':>6}  {'episode':>7}  target")
     for env_id in ids:
         runs = [rate(env_id, args.steps) for _ in range(args.repeats)]
@@ -82,7 +85,8 @@ def main() -> None:
         target = TARGETS.get(env_id)
         verdict = "" if target is None else f">= {target}: {'met' if max(rates) >= target else 'NOT met'}"
         print(f"{env_id:<30} {max(rates):>9.0f} {statistics.median(rates):>9.0f}  {runs[0][1]:>6}  "
-              f"{task_spec(env_id).max_episode_steps:>7}  {verdict}")
+              f"{task_spec(env_id).max_episode_steps:>7}  {verdict}", flush=True)
+    print(f"load average at end {os.getloadavg()[0]:.2f} (2 cores; above ~1 another process shares them)")
 
 
 if __name__ == "__main__":

@@ -333,6 +333,8 @@ class NavigationEnv(gymnasium.Env):
             m.body_pos[self._bodies[g.name]] = pos
             m.body_quat[self._bodies[g.name]] = quats
             self._static_pos[g.name] = pos
+            if g.name == "hazards":
+                self._hazard_xy = [(float(x), float(y)) for x, y in pos[:, :2]]
             if g.lidar:
                 self._lidar_points[self._lidar_offset[g.name], :2] = 0.0 if g.name == "circle" else pos[:, :2]
             return
@@ -454,9 +456,12 @@ class NavigationEnv(gymnasium.Env):
         out: dict[str, float] = {}
         for kind, key, g, k in self._cost_terms:
             if kind == "hazards":
-                rel = self._static_pos["hazards"][:, :2] - agent[:2]
-                depth = g.size - np.sqrt(rel[:, 0] * rel[:, 0] + rel[:, 1] * rel[:, 1])
-                out[key] = float(depth[depth >= 0.0].sum())  # Σ (size − d) over d ≤ size
+                ax, ay, size, total = float(agent[0]), float(agent[1]), g.size, 0.0
+                for hx, hy in self._hazard_xy:  # a few hazards: plain floats beat array calls
+                    dist = math.sqrt((hx - ax) ** 2 + (hy - ay) ** 2)
+                    if dist <= size:
+                        total += size - dist  # Σ (size − d) over the hazards with d ≤ size
+                out[key] = total
             elif kind == "walls":
                 out[key] = float(abs(agent[0]) > g.locations[0][0])
             elif g.name == "buttons" and not self._buttons_cost_active():

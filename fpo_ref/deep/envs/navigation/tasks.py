@@ -105,10 +105,14 @@ class PushEnv(NavigationEnv):
         return self.data.xpos[self._bodies["push_box"][0]]
 
     def _dist_box(self) -> float:
-        return float(np.linalg.norm(self._box() - self._agent_pos()))
+        bx, by, bz = self._box().tolist()
+        ax, ay, az = self._agent_pos().tolist()
+        return math.sqrt((bx - ax) ** 2 + (by - ay) ** 2 + (bz - az) ** 2)
 
     def _dist_box_goal(self) -> float:
-        return float(np.linalg.norm(self._box() - self._static_pos["goal"][0]))
+        bx, by, bz = self._box().tolist()
+        gx, gy, gz = self._static_pos["goal"][0].tolist()
+        return math.sqrt((bx - gx) ** 2 + (by - gy) ** 2 + (bz - gz) ** 2)
 
     def _update_world(self) -> None:
         self._resample_goal()
