@@ -210,9 +210,9 @@ def plot_feasible_region(region: FeasibleRegion, path: Path, columns: int = 5) -
                      fontsize=8)
         ax.tick_params(labelsize=7)
     fig.suptitle(f"{region.env_id}: F_phi over robot positions (heading {region.heading:g} rad, layout of "
-                 f"reset(seed={region.seed})); black: F_phi = ε = {region.eps:g}; red: constrained objects",
+                 f"reset(seed={region.seed}))\nblack: F_phi = ε = {region.eps:g}; red: constrained objects",
                  fontsize=9)
-    fig.tight_layout(rect=(0, 0, 0.9, 0.95))
+    fig.tight_layout(rect=(0, 0, 0.9, 0.92))
     if image is not None:
         cax = fig.add_axes((0.91, 0.15, 0.012, 0.7))
         fig.colorbar(image, cax=cax, label="F_phi")
