@@ -16,28 +16,18 @@ from __future__ import annotations
 
 import argparse
 import platform
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
 from fpo_ref.deep.networks import Critic, GaussianActor
-from fpo_ref.deep.train import make_vector_env
 
-
-def raw_rate(env_id: str, num_envs: int, steps: int, seed: int = 0) -> float:
-    """Env-steps/s of the training vector env under random actions (as benchmarks/throughput.py)."""
-    envs = make_vector_env(env_id, num_envs)
-    envs.action_space.seed(seed)
-    envs.reset(seed=seed)
-    n = steps // num_envs
-    t0 = time.perf_counter()
-    for _ in range(n):
-        envs.step(envs.action_space.sample())
-    dt = time.perf_counter() - t0
-    envs.close()
-    return n * num_envs / dt
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from throughput import raw_rate  # benchmarks/ is not a package
 
 
 def _step_time(obs_dim: int, act_dim: int, batch: int, activation: type[nn.Module], repeat: int) -> float:
