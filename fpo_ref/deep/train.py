@@ -13,6 +13,7 @@ advantages, update, log, checkpoint.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import math
@@ -215,8 +216,6 @@ def main(argv: list[str] | None = None) -> int:
                 raise ConfigError(f"--resume: no checkpoint in {args.resume}")
             saved = (Path(args.resume) / "config.json").read_text(encoding="utf-8")
             cfg = config_from_dict(json.loads(saved))
-            import dataclasses
-
             # The run continues in DIR, wherever it was started from (its run_dir may be relative).
             cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, run_dir=str(args.resume)))
             total = vars(args).get("run.total_steps")
