@@ -33,6 +33,7 @@ Paper objects
 ``region_wise_advantage``    ``Ā(x, u)`` (Sec. 4.4, sign-corrected)
 ``beta_increment``           the increment of ``β`` in Eq. (14), before the step size
 ``beta_step``                update of ``β`` (Eq. (14))
+``feasibility_target``       its regression target ``F_ϕk + A_F`` (Eq. (16))
 ``feasibility_loss``         Eq. (16)
 ``value_loss``               Eq. (17)
 ``clipped_policy_loss``      Eq. (18)
@@ -45,7 +46,7 @@ tests and checks.
 
 from fpo_ref.core.advantages import cdf_gae, cdf_gae_reference, gae, gae_reference
 from fpo_ref.core.lagrangian import lagrangian_advantage
-from fpo_ref.core.losses import clipped_policy_loss, feasibility_loss, value_loss
+from fpo_ref.core.losses import clipped_policy_loss, feasibility_loss, feasibility_target, value_loss
 from fpo_ref.core.region import beta_increment, beta_step, region_weight, region_wise_advantage
 from fpo_ref.core.targets import cdf_target, cdf_td_error
 
@@ -58,6 +59,7 @@ __all__ = [
     "cdf_td_error",
     "clipped_policy_loss",
     "feasibility_loss",
+    "feasibility_target",
     "gae",
     "gae_reference",
     "lagrangian_advantage",

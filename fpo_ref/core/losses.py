@@ -20,7 +20,7 @@ from fpo_ref.core._validation import (
     to_0d,
 )
 
-__all__ = ["clipped_policy_loss", "feasibility_loss", "value_loss"]
+__all__ = ["clipped_policy_loss", "feasibility_loss", "feasibility_target", "value_loss"]
 
 
 def _regression_loss(fn: str, pred: Any, old: Any, adv: Any, names: tuple[str, str, str],
@@ -30,10 +30,44 @@ def _regression_loss(fn: str, pred: Any, old: Any, adv: Any, names: tuple[str, s
     shape = check_same_shape(fn, **arrays)
     check_nonempty(fn, shape, ", ".join(names))
     check_floating(fn, xp, **arrays)
+    return to_0d(xp.mean((pred - _target(xp, old, adv, clip_target)) ** 2))
+
+
+def _target(xp: Any, old: Any, adv: Any, clip: bool) -> Any:
     target = old + adv
-    if clip_target:
-        target = xp.clip(target, 0.0, 1.0)
-    return to_0d(xp.mean((pred - target) ** 2))
+    return xp.clip(target, 0.0, 1.0) if clip else target
+
+
+def feasibility_target(f_old: Any, adv_f: Any, *, clip: bool = False) -> Any:
+    """The regression target of Eq. (16), ``F_ϕk(x) + A_F(x, u)`` (the λ-return of the CDF).
+
+    ``clip=True`` clips it to ``[0, 1]``, as ``feasibility_loss(..., clip_target=True)`` does. The
+    ``--feasible-mask target`` ablation of the deep agent decides the region on this value.
+
+    Paper: Eq. (16).
+
+    Args:
+        f_old: ``F_ϕk(x)`` recorded at rollout time (real floating, any shape, non-empty).
+        adv_f: ``A_F(x, u)`` from ``cdf_gae`` (same shape and dtype).
+        clip: clip the target to ``[0, 1]`` (not in Eq. (16)).
+
+    Returns:
+        An array of the type, shape and dtype of ``f_old``.
+
+    Raises:
+        ValueError: different shapes or dtypes, or an empty batch.
+
+    Example:
+        >>> import numpy as np
+        >>> feasibility_target(np.array([0.25, 0.75, 0.0]), np.array([0.25, 0.5, -0.5]), clip=True)
+        array([0.5, 1. , 0. ])
+    """
+    fn = "feasibility_target"
+    xp = namespace(fn, f_old=f_old, adv_f=adv_f)
+    shape = check_same_shape(fn, f_old=f_old, adv_f=adv_f)
+    check_nonempty(fn, shape, "f_old, adv_f")
+    check_floating(fn, xp, f_old=f_old, adv_f=adv_f)
+    return _target(xp, f_old, adv_f, clip)
 
 
 def feasibility_loss(f_pred: Any, f_old: Any, adv_f: Any, *, clip_target: bool = False) -> Any:

@@ -93,6 +93,12 @@ class Agent(nn.Module):
         act = dist.mean + dist.stddev * noise
         return act, dist.log_prob(act).sum(-1)
 
+    @property
+    def clip_f_target(self) -> bool:
+        """Whether Eq. (16)'s target is clipped to [0, 1]: FPO with the CDF and ``--clip-f-target``."""
+        fpo = self.cfg.fpo
+        return self.algo == "fpo" and fpo.feasibility == "cdf" and fpo.clip_f_target
+
     def critics(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.v(obs), self.f(obs)
 
@@ -113,9 +119,8 @@ class Agent(nn.Module):
         norm = _standardise if ppo.adv_normalize else (lambda x: x)
         flat["adv_r_n"] = norm(flat["adv_r"])
         flat["adv_f_n"] = norm(flat["adv_f"])
-        if fpo.feasible_mask == "target":  # the GAE target of F, in [0, 1] for the CDF
-            target = flat["f"] + flat["adv_f"]
-            flat["f_mask"] = np.clip(target, 0.0, 1.0) if fpo.feasibility == "cdf" else target
+        if fpo.feasible_mask == "target":  # Eq. (16)'s target, clipped as the F_phi regression clips it
+            flat["f_mask"] = core.feasibility_target(flat["f"], flat["adv_f"], clip=self.clip_f_target)
         else:
             flat["f_mask"] = flat["f"]
         flat["feasible"] = flat["f_mask"] <= fpo.eps
@@ -181,7 +186,6 @@ class Agent(nn.Module):
         t = {k: torch.as_tensor(getattr(a, k), dtype=torch.float32) for k in ("adv_r", "adv_f", "v", "f")}
         n = obs.shape[0]
         batch = min(ppo.batch_size, n)
-        clip_target = self.algo == "fpo" and fpo.feasibility == "cdf" and fpo.clip_f_target
         sums = {"loss_pi": 0.0, "loss_v": 0.0, "loss_f": 0.0, "clip_frac": 0.0, "entropy": 0.0}
         steps = iters = 0
         kl = 0.0
@@ -195,7 +199,7 @@ class Agent(nn.Module):
                     self.v(obs[ti]), t["v"][ti], t["adv_r"][ti]))
                 if self.algo != "ppo":
                     sums["loss_f"] += self._critic_step(self.f, self.opt_f, core.feasibility_loss(
-                        self.f(obs[ti]), t["f"][ti], t["adv_f"][ti], clip_target=clip_target))
+                        self.f(obs[ti]), t["f"][ti], t["adv_f"][ti], clip_target=self.clip_f_target))
                 dist = self.actor.distribution(obs[ti])
                 ratio = torch.exp(dist.log_prob(act[ti]).sum(-1) - logp_old[ti])
                 adv_bar = torch.as_tensor(self.policy_advantage(a, idx), dtype=torch.float32)

@@ -114,8 +114,8 @@ class FPOConfig:
                           "which drives beta up 200x faster; docs/findings.md F-I-10)")
     feasible_mask: str = _f("critic", "what decides the feasible region {F <= eps} and the weight alpha: the "
                             "critic's F_phi(x) (critic, Sec. 4.4) or the GAE target F_phi(x) + A_F, clipped "
-                            "to [0, 1] for the CDF (target, the variant of the authors' released code; "
-                            "ablation)")
+                            "as the F_phi regression target is (target, the variant of the authors' "
+                            "released code; ablation)")
     beta_optimizer: str = _f("step", "how the Eq. (14) increment g moves beta: the plain step "
                              "beta += beta_lr * g (step, Eq. 14) or Adam with learning rate beta_lr on "
                              "the gradient -g (adam, the variant of the authors' released code; ablation)")

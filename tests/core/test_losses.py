@@ -14,7 +14,13 @@ import torch
 from hypothesis import given
 from hypothesis import strategies as st
 
-from fpo_ref.core import clipped_policy_loss, feasibility_loss, lagrangian_advantage, value_loss
+from fpo_ref.core import (
+    clipped_policy_loss,
+    feasibility_loss,
+    feasibility_target,
+    lagrangian_advantage,
+    value_loss,
+)
 from tests.core._backends import BACKENDS, FLOAT_DTYPES, as_backend, to_float64
 
 # float64: a mean of N ≤ 64 terms of magnitude ≤ 10 has round-off ≲ N · 10 · 2⁻⁵³ ≈ 7e-14 in
@@ -257,3 +263,29 @@ def test_lagrangian_advantage_errors():
             lagrangian_advantage(z, z, bad)
     with pytest.raises(ValueError, match=r"same shape.*adv_c \(3,\)"):
         lagrangian_advantage(z, np.zeros(3), 1.0)
+
+
+# --------------------------------------------------------------------- feasibility_target
+def test_feasibility_target_hand_values():
+    """F_old + A_F = (0.5, 1.25, -0.5, 0.3); clipped to [0, 1]: (0.5, 1, 0, 0.3)."""
+    f_old, adv_f = np.array([0.25, 0.75, 0.0, 0.1]), np.array([0.25, 0.5, -0.5, 0.2])
+    np.testing.assert_allclose(feasibility_target(f_old, adv_f), [0.5, 1.25, -0.5, 0.3], rtol=0,
+                               atol=F64_ATOL)
+    np.testing.assert_allclose(feasibility_target(f_old, adv_f, clip=True), [0.5, 1.0, 0.0, 0.3], rtol=0,
+                               atol=F64_ATOL)
+
+
+@pytest.mark.parametrize("dtype", FLOAT_DTYPES)
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_feasibility_target_backends(backend, dtype):
+    f_old, adv_f = (as_backend(x, backend, dtype) for x in (np.array([0.25, 0.75]), np.array([0.25, 0.5])))
+    out = feasibility_target(f_old, adv_f, clip=True)
+    assert type(out) is type(f_old) and out.shape == (2,)
+    np.testing.assert_allclose(to_float64(out), [0.5, 1.0], rtol=0, atol=ATOL[dtype])
+
+
+def test_feasibility_target_errors():
+    with pytest.raises(ValueError, match="feasibility_target"):
+        feasibility_target(np.zeros(3), np.zeros(2))
+    with pytest.raises(ValueError, match="at least one sample"):
+        feasibility_target(np.zeros(0), np.zeros(0))
