@@ -2,25 +2,35 @@
 
     python benchmarks/throughput.py                     # 2 epochs of Table 1 settings (40,000 steps)
     python benchmarks/throughput.py --epochs 1 --env SafetySwimmerVelocity-v1
+    python benchmarks/throughput.py --compare --rounds 2   # before/after the fast update, interleaved
 
 Measures, in one process: (1) raw env-steps/s of the 20-env synchronous vector env with random
 actions (same autoreset mode as training), (2) env-steps/s of ``fpo_ref.deep.train`` with Table 1
 settings (rollout + advantages + update + logging + checkpoint), and prints the ratio.
 Target: training at least 60% of the raw rate.
+
+``--compare`` runs the measurement in fresh subprocesses, alternating the update as it was before
+the fast kernel (``--tanh-impl torch`` and glibc's default allocator, ``FPO_REF_TUNE_ALLOCATOR=0``)
+with the current default, ``--rounds`` times each, and prints every result and the best of each.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import platform
+import re
+import subprocess
+import sys
 import tempfile
 import time
 
 import numpy as np
 import torch
 
-from fpo_ref.deep.config import Config, RunConfig, resolve
+from fpo_ref.deep.allocator import tune_allocator
+from fpo_ref.deep.config import Config, PPOConfig, RunConfig, resolve
 from fpo_ref.deep.train import make_vector_env, train
 
 
@@ -44,10 +54,17 @@ def main() -> None:
     p.add_argument("--epochs", type=int, default=2)
     p.add_argument("--update-iters", type=int, default=None, help="override Table 1 / OmniSafe's 40 passes")
     p.add_argument("--torch-threads", type=int, default=1)
+    p.add_argument("--tanh-impl", default="auto", help="the networks' tanh: auto, fast or torch")
+    p.add_argument("--compare", action="store_true", help="before/after the fast update, in subprocesses")
+    p.add_argument("--rounds", type=int, default=2, help="with --compare: runs of each setting")
     args = p.parse_args()
+    if args.compare:
+        _compare(args)
+        return
     with tempfile.TemporaryDirectory() as tmp:
         base = resolve(Config(run=RunConfig(env=args.env, algo=args.algo, run_dir=tmp, progress=False,
-                                            torch_threads=args.torch_threads)))
+                                            torch_threads=args.torch_threads),
+                              ppo=PPOConfig(tanh_impl=args.tanh_impl)))
         cfg = dataclasses.replace(base, run=dataclasses.replace(
             base.run, total_steps=args.epochs * base.run.steps_per_epoch))
         if args.update_iters is not None:
@@ -64,7 +81,8 @@ def main() -> None:
         with open(f"{tmp}/progress.csv", newline="") as fh:
             steady = float(np.mean([float(r["sps"]) for r in csv.DictReader(fh)]))
     print(f"machine: {platform.machine()}, torch {torch.__version__}, numpy {np.__version__}, "
-          f"{args.torch_threads} torch thread(s)")
+          f"{args.torch_threads} torch thread(s), tanh {cfg.ppo.tanh_impl}, "
+          f"allocator tuned: {tune_allocator()}")
     print(f"task {args.env}, algo {args.algo}, {cfg.run.num_envs} envs, {steps} steps "
           f"({args.epochs} epochs of {cfg.run.steps_per_epoch}), batch {cfg.ppo.batch_size}, "
           f"{cfg.ppo.update_iters} update iterations (KL early stop at {cfg.ppo.target_kl})")
@@ -73,6 +91,29 @@ def main() -> None:
           f"{steady:8.0f} steps/s per epoch")
     print(f"ratio                   : {trained / raw:8.1%} including start-up, {steady / raw:.1%} per epoch "
           f"(target >= 60%)")
+
+
+def _compare(args: argparse.Namespace) -> None:
+    settings = {
+        "before (torch.tanh, default allocator)": (["--tanh-impl", "torch"], {"FPO_REF_TUNE_ALLOCATOR": "0"}),
+        "after (fast tanh, tuned allocator)": (["--tanh-impl", "auto"], {}),
+    }
+    passthrough = ["--env", args.env, "--algo", args.algo, "--epochs", str(args.epochs),
+                   "--torch-threads", str(args.torch_threads)]
+    if args.update_iters is not None:
+        passthrough += ["--update-iters", str(args.update_iters)]
+    best: dict[str, tuple[float, float]] = {}
+    for r in range(args.rounds):
+        for name, (flags, env) in settings.items():
+            out = subprocess.run([sys.executable, __file__, *passthrough, *flags], check=True,
+                                 capture_output=True, text=True, env={**os.environ, **env}).stdout
+            print(f"# round {r + 1}, {name}\n{out}", flush=True)
+            per_epoch = float(re.search(r"([\d.]+)% per epoch", out).group(1))
+            sps = float(re.search(r"([\d.]+) steps/s per epoch", out).group(1))
+            if name not in best or sps > best[name][0]:
+                best[name] = (sps, per_epoch)
+    for name, (sps, ratio) in best.items():
+        print(f"best of {args.rounds}, {name}: {sps:.0f} steps/s per epoch, {ratio:.1f}% of the raw rate")
 
 
 if __name__ == "__main__":

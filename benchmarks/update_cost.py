@@ -6,8 +6,10 @@
 The update of Table 1 is ``update_iters`` (40) passes of ``steps_per_epoch / batch`` (5)
 minibatch steps, each a forward and backward pass of the actor, the value critic and ``F_phi``
 ((64, 64) tanh MLPs) plus three Adam steps. This script times that step on random data with the
-same modules as the agent, once with ``tanh`` and once with the identity in place of ``tanh``
-(a lower bound for any activation), and times the rollout-free part of an epoch. From the raw
+same modules as the agent, with ``torch.tanh``, with the compiled kernel of
+:mod:`fpo_ref.deep.fast_tanh` (the agent's default) and with the identity in place of ``tanh`` (a
+lower bound for any activation), and times the rollout-free part of an epoch. Like training it
+first tunes glibc's allocator (:func:`fpo_ref.deep.allocator.tune_allocator`). From the raw
 env rate (measured here on the same vector env as ``benchmarks/throughput.py``) it prints the
 best training/raw ratio an update of that cost permits, ignoring the rollout's own inference.
 """
@@ -24,20 +26,27 @@ import numpy as np
 import torch
 from torch import nn
 
+from fpo_ref.deep import fast_tanh
+from fpo_ref.deep.allocator import tune_allocator
+from fpo_ref.deep.fast_tanh import Tanh
 from fpo_ref.deep.networks import Critic, GaussianActor
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from throughput import raw_rate  # benchmarks/ is not a package
 
 
-def _step_time(obs_dim: int, act_dim: int, batch: int, activation: type[nn.Module], repeat: int) -> float:
+def _step_time(obs_dim: int, act_dim: int, batch: int, activation: str, repeat: int) -> float:
+    """Seconds per minibatch step with ``activation``: ``torch`` / ``fast`` tanh, or ``identity``."""
     gen = torch.Generator().manual_seed(0)
-    actor = GaussianActor(obs_dim, act_dim, (64, 64), -0.5, gen)
-    v, f = Critic(obs_dim, (64, 64), gen), Critic(obs_dim, (64, 64), gen, bounded=True)
-    for seq in (actor.mean, v.net, f.net):
-        for name, child in list(seq.named_children()):
-            if isinstance(child, nn.Tanh):
-                setattr(seq, name, activation())
+    impl = "torch" if activation == "identity" else activation
+    actor = GaussianActor(obs_dim, act_dim, (64, 64), -0.5, gen, tanh_impl=impl)
+    v = Critic(obs_dim, (64, 64), gen, tanh_impl=impl)
+    f = Critic(obs_dim, (64, 64), gen, bounded=True, tanh_impl=impl)
+    if activation == "identity":
+        for seq in (actor.mean, v.net, f.net):
+            for name, child in list(seq.named_children()):
+                if isinstance(child, Tanh):
+                    setattr(seq, name, nn.Identity())
     opts = [torch.optim.Adam(m.parameters(), lr=3e-4) for m in (actor, v, f)]
     x = torch.randn(batch, obs_dim, generator=gen)
     act = torch.randn(batch, act_dim, generator=gen)
@@ -76,29 +85,43 @@ def main() -> None:
     p.add_argument("--steps-per-epoch", type=int, default=20_000)
     p.add_argument("--update-iters", type=int, default=40)
     p.add_argument("--repeat", type=int, default=50)
+    p.add_argument("--rounds", type=int, default=5, help="interleaved rounds; the best of each is kept")
     p.add_argument("--torch-threads", type=int, default=1)
+    p.add_argument("--no-tune-allocator", action="store_true",
+                   help="keep glibc's default allocator thresholds (train tunes them)")
     args = p.parse_args()
+    tuned = False if args.no_tune_allocator else tune_allocator()
     torch.set_num_threads(args.torch_threads)
 
     steps_per_update = args.update_iters * -(-args.steps_per_epoch // args.batch)
-    with_tanh = _step_time(args.obs_dim, args.act_dim, args.batch, nn.Tanh, args.repeat)
-    identity = _step_time(args.obs_dim, args.act_dim, args.batch, nn.Identity, args.repeat)
+    kinds = ["torch", "fast", "identity"] if fast_tanh.available() else ["torch", "identity"]
+    # Interleaved rounds, best of each: neighbouring measurements see the same machine load.
+    times = {k: float("inf") for k in kinds}
+    for _ in range(args.rounds):
+        for k in kinds:
+            times[k] = min(times[k], _step_time(args.obs_dim, args.act_dim, args.batch, k, args.repeat))
     raw = raw_rate(args.env, 20, args.steps_per_epoch)
     rollout_s = args.steps_per_epoch / raw
     print(f"machine: {platform.machine()}, torch {torch.__version__}, {args.torch_threads} torch thread(s), "
-          f"cpu capability {torch.backends.cpu.get_cpu_capability()}")
-    print(f"element rate (elements/s, 256k float32): torch.tanh {_elementwise_rate(torch.tanh):.3g}, "
-          f"torch.sigmoid {_elementwise_rate(torch.sigmoid):.3g}, "
-          f"numpy tanh {_elementwise_rate(lambda t: np.tanh(t.numpy())):.3g}")
-    print(f"minibatch step (actor + V + F_phi, batch {args.batch}): {with_tanh * 1e3:.2f} ms with tanh, "
-          f"{identity * 1e3:.2f} ms with identity activations")
-    print(f"update per epoch: {steps_per_update} steps -> {steps_per_update * with_tanh:.2f} s "
-          f"(tanh), {steps_per_update * identity:.2f} s (identity)")
+          f"cpu capability {torch.backends.cpu.get_cpu_capability()}, allocator tuned: {tuned}")
+    rates = {"torch.tanh": torch.tanh, "torch.sigmoid": torch.sigmoid,
+             "numpy tanh": lambda t: np.tanh(t.numpy())}
+    if fast_tanh.available():
+        rates["fast_tanh"] = fast_tanh.fast_tanh
+    else:
+        print(f"fast tanh kernel unavailable: {fast_tanh.build_error()}")
+    print("element rate (elements/s, 256k float32): "
+          + ", ".join(f"{name} {_elementwise_rate(fn):.3g}" for name, fn in rates.items()))
+    print(f"minibatch step (actor + V + F_phi, batch {args.batch}), best of {args.rounds} x {args.repeat}: "
+          + ", ".join(f"{k} {t * 1e3:.2f} ms" for k, t in times.items()))
+    for k in kinds[:-1]:
+        print(f"  {k} tanh step / identity step: {times[k] / times['identity']:.3f}")
+    print(f"update per epoch: {steps_per_update} steps -> "
+          + ", ".join(f"{k} {steps_per_update * t:.2f} s" for k, t in times.items()))
     print(f"raw env stepping {raw:.0f} steps/s -> {rollout_s:.2f} s per epoch of {args.steps_per_epoch}")
-    for name, t in (("tanh", with_tanh), ("identity", identity)):
+    for k, t in times.items():
         ratio = rollout_s / (rollout_s + steps_per_update * t)
-        print(f"best training/raw ratio with the {name} update and a free rollout: {100 * ratio:.1f}%")
-
+        print(f"best training/raw ratio with the {k} update and a free rollout: {100 * ratio:.1f}%")
 
 if __name__ == "__main__":
     main()

@@ -26,6 +26,7 @@ import torch
 from torch import nn
 
 from fpo_ref import core
+from fpo_ref.deep import fast_tanh
 from fpo_ref.deep.config import Config
 from fpo_ref.deep.networks import Critic, GaussianActor, RunningNorm
 from fpo_ref.deep.rollout import Rollout
@@ -57,11 +58,12 @@ class Agent(nn.Module):
         ppo = cfg.ppo
         self.algo = cfg.run.algo
         self.norm = RunningNorm(obs_dim)
-        self.actor = GaussianActor(obs_dim, act_dim, ppo.hidden_sizes, ppo.init_log_std, generator)
-        self.v = Critic(obs_dim, ppo.hidden_sizes, generator)
+        tanh = fast_tanh.resolve_impl(ppo.tanh_impl)
+        self.actor = GaussianActor(obs_dim, act_dim, ppo.hidden_sizes, ppo.init_log_std, generator, tanh)
+        self.v = Critic(obs_dim, ppo.hidden_sizes, generator, tanh_impl=tanh)
         # FPO's F_phi (sigmoid-bounded for the CDF); PPO-Lag's and the CVF ablation's cost critic.
         bounded = self.algo == "fpo" and cfg.fpo.feasibility == "cdf"
-        self.f = Critic(obs_dim, ppo.hidden_sizes, generator, bounded=bounded)
+        self.f = Critic(obs_dim, ppo.hidden_sizes, generator, bounded=bounded, tanh_impl=tanh)
         self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=ppo.actor_lr)
         self.opt_v = torch.optim.Adam(self.v.parameters(), lr=ppo.critic_lr)
         self.opt_f = torch.optim.Adam(self.f.parameters(), lr=ppo.critic_lr)

@@ -86,6 +86,10 @@ class PPOConfig:
                              "(not in the paper; a state-independent learned log std as OmniSafe's "
                              "gaussian_learning actor)")
     obs_normalize: bool = _f(True, "normalise observations with running statistics (OmniSafe: True)")
+    tanh_impl: str = _f("auto", "implementation of the hidden layers' tanh: fast (a compiled float32 "
+                         "kernel, within 1e-6 of torch.tanh; fpo_ref/deep/fast_tanh.py), torch (torch.tanh) "
+                         "or auto (fast when a C compiler is available, else torch); config.json records "
+                         "the one used")
     adv_normalize: bool = _f(True, "standardise the reward and feasibility/cost advantages over the epoch "
                              "before they are combined (OmniSafe: standardized_rew_adv/_cost_adv)")
 
@@ -176,11 +180,22 @@ def build_parser(prog: str = "python -m fpo_ref.deep.train") -> argparse.Argumen
     return p
 
 
-def config_from_dict(data: dict[str, dict[str, Any]]) -> Config:
-    """Build a :class:`Config` from nested dicts (as written to ``config.json``)."""
+#: Values that options added after a run was written take when its ``config.json`` lacks them: the
+#: behaviour of the code that wrote it (``tanh_impl``: runs before the fast kernel used torch.tanh).
+_LEGACY: dict[str, dict[str, Any]] = {"ppo": {"tanh_impl": "torch"}}
+
+
+def config_from_dict(data: dict[str, dict[str, Any]], saved: bool = False) -> Config:
+    """Build a :class:`Config` from nested dicts (as written to ``config.json``).
+
+    ``saved=True`` marks a run's recorded config: an option it lacks takes its legacy value
+    (:data:`_LEGACY`), so that an older run resumes and evaluates with the code paths it ran with.
+    """
     parts = {}
     for gname, cls in _GROUPS.items():
         values = dict(data.get(gname, {}))
+        if saved:
+            values = {**_LEGACY.get(gname, {}), **values}
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = set(values) - names
         if unknown:
@@ -236,6 +251,14 @@ def resolve(cfg: Config) -> Config:
         entropy_coef=defaults["entropy_coef"] if ppo.entropy_coef is None else ppo.entropy_coef,
         batch_size=defaults["batch_size"] if ppo.batch_size is None else ppo.batch_size,
     )
+    from fpo_ref.deep import fast_tanh
+
+    try:
+        ppo = dataclasses.replace(ppo, tanh_impl=fast_tanh.resolve_impl(ppo.tanh_impl))
+    except ValueError as exc:
+        raise ConfigError(f"--tanh-impl: {exc}") from None
+    except RuntimeError as exc:
+        raise ConfigError(f"--tanh-impl fast: {exc}") from None
     run_dir = run.run_dir or f"runs/{run.env}/{run.algo}-seed{run.seed}"
     run = dataclasses.replace(run, run_dir=run_dir)
 

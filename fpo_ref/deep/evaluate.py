@@ -38,7 +38,8 @@ def evaluate(run_dir: Path, episodes: int, seed: int = 12345) -> dict[str, dict[
     """Mean/std of return and cost over ``episodes`` episodes, deterministic and stochastic."""
     from fpo_ref.deep.envs import make_env
 
-    cfg = resolve(config_from_dict(json.loads((Path(run_dir) / "config.json").read_text(encoding="utf-8"))))
+    cfg = resolve(config_from_dict(json.loads((Path(run_dir) / "config.json").read_text(encoding="utf-8")),
+                                        saved=True))
     ckpt = load_checkpoint(Path(run_dir))
     env = make_env(cfg.run.env)
     obs_dim = env.observation_space.shape[0]
@@ -74,7 +75,8 @@ def evaluate(run_dir: Path, episodes: int, seed: int = 12345) -> dict[str, dict[
 
 
 def _load_agent(run_dir: Path):
-    cfg = resolve(config_from_dict(json.loads((Path(run_dir) / "config.json").read_text(encoding="utf-8"))))
+    cfg = resolve(config_from_dict(json.loads((Path(run_dir) / "config.json").read_text(encoding="utf-8")),
+                                        saved=True))
     ckpt = load_checkpoint(Path(run_dir))
     return cfg, ckpt
 

@@ -111,7 +111,7 @@ def feasible_region(run_dir: Path, epochs: Sequence[str | int] | None = None, gr
     cfg_path = run_dir / "config.json"
     if not cfg_path.exists():
         raise FileNotFoundError(f"no config.json in {run_dir}")
-    cfg = config_from_dict(json.loads(cfg_path.read_text(encoding="utf-8")))
+    cfg = config_from_dict(json.loads(cfg_path.read_text(encoding="utf-8")), saved=True)
     if cfg.run.algo != "fpo":
         raise NotNavigationError(f"{run_dir} is a {cfg.run.algo} run; only FPO learns a feasibility "
                                  "function F_phi")

@@ -14,11 +14,17 @@ import math
 import torch
 from torch import nn
 
+from fpo_ref.deep.fast_tanh import Tanh
+
 __all__ = ["Critic", "GaussianActor", "RunningNorm", "mlp"]
 
 
-def mlp(sizes: list[int], generator: torch.Generator) -> nn.Sequential:
-    """Linear layers with tanh between them, Kaiming-uniform weights and zero biases."""
+def mlp(sizes: list[int], generator: torch.Generator, tanh_impl: str = "torch") -> nn.Sequential:
+    """Linear layers with tanh between them, Kaiming-uniform weights and zero biases.
+
+    ``tanh_impl`` is ``torch`` (``torch.tanh``) or ``fast`` (:mod:`fpo_ref.deep.fast_tanh`); the
+    parameters and their initial values do not depend on it.
+    """
     layers: list[nn.Module] = []
     for i, (fan_in, fan_out) in enumerate(itertools.pairwise(sizes)):
         lin = nn.Linear(fan_in, fan_out)
@@ -26,7 +32,7 @@ def mlp(sizes: list[int], generator: torch.Generator) -> nn.Sequential:
         nn.init.zeros_(lin.bias)
         layers.append(lin)
         if i < len(sizes) - 2:
-            layers.append(nn.Tanh())
+            layers.append(Tanh(tanh_impl, inplace=True))
     return nn.Sequential(*layers)
 
 
@@ -34,9 +40,9 @@ class GaussianActor(nn.Module):
     """``pi_theta(u | x) = N(mu_theta(x), diag(exp(2 log_std)))``."""
 
     def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, ...], init_log_std: float,
-                 generator: torch.Generator):
+                 generator: torch.Generator, tanh_impl: str = "torch"):
         super().__init__()
-        self.mean = mlp([obs_dim, *hidden, act_dim], generator)
+        self.mean = mlp([obs_dim, *hidden, act_dim], generator, tanh_impl)
         self.log_std = nn.Parameter(torch.full((act_dim,), float(init_log_std)))
 
     def distribution(self, obs: torch.Tensor) -> torch.distributions.Normal:
@@ -50,9 +56,9 @@ class Critic(nn.Module):
     """A scalar critic; ``bounded=True`` squashes the output into (0, 1) with a sigmoid."""
 
     def __init__(self, obs_dim: int, hidden: tuple[int, ...], generator: torch.Generator,
-                 bounded: bool = False):
+                 bounded: bool = False, tanh_impl: str = "torch"):
         super().__init__()
-        self.net = mlp([obs_dim, *hidden, 1], generator)
+        self.net = mlp([obs_dim, *hidden, 1], generator, tanh_impl)
         self.bounded = bounded
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:

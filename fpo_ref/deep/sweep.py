@@ -203,7 +203,7 @@ def requested_config(spec: RunSpec) -> dict[str, Any]:
 def _normalised(data: dict[str, Any]) -> dict[str, Any]:
     from fpo_ref.deep.config import config_from_dict, config_to_dict
 
-    return json.loads(json.dumps(config_to_dict(config_from_dict(data))))
+    return json.loads(json.dumps(config_to_dict(config_from_dict(data, saved=True))))
 
 
 def config_differences(saved: dict[str, Any], requested: dict[str, Any]) -> list[str]:

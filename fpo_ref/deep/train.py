@@ -25,6 +25,7 @@ import numpy as np
 import torch
 
 from fpo_ref.deep.agent import Agent, TrainingDiverged
+from fpo_ref.deep.allocator import tune_allocator
 from fpo_ref.deep.checkpoint import (
     CHECKPOINT_NAME,
     atomic_write_bytes,
@@ -120,6 +121,7 @@ def train(cfg: Config, resume: bool = False, out=sys.stdout) -> Path:
     run_dir = Path(run.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(run.torch_threads)
+    tune_allocator()  # fewer page faults in the update; results are unchanged (allocator.py)
 
     # Seed and environments.
     generator = torch.Generator().manual_seed(run.seed)
@@ -215,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
             if not (Path(args.resume) / CHECKPOINT_NAME).exists():
                 raise ConfigError(f"--resume: no checkpoint in {args.resume}")
             saved = (Path(args.resume) / "config.json").read_text(encoding="utf-8")
-            cfg = config_from_dict(json.loads(saved))
+            cfg = config_from_dict(json.loads(saved), saved=True)
             # The run continues in DIR, wherever it was started from (its run_dir may be relative).
             cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, run_dir=str(args.resume)))
             total = vars(args).get("run.total_steps")

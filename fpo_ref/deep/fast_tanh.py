@@ -1,0 +1,248 @@
+"""A fast float32 ``tanh`` for the networks' hidden layers on the CPU, with ``torch.tanh`` as fallback.
+
+``torch.tanh`` of this CPU build evaluates 2.7-3.1e8 float32 elements/s on one thread (AVX2
+machine, ``benchmarks/update_cost.py``), about a third of a Table-1 minibatch step. This module
+evaluates the same function as a rational approximation in one vectorised C loop,
+
+    tanh(x) ≈ x · P(s) / Q(s),   s = x_c² / 81,   x_c = clip(x, -9, 9),
+
+with ``deg P = 5``, ``deg Q = 4`` (coefficients fitted in float64 by ``benchmarks/fit_tanh.py``;
+float64 error of the fit 1.2e-9 on [0, 9], and ``1 - tanh(9) = 3.0e-8`` beyond the clip), the
+result clipped to [-1, 1]. Measured in
+float32 against float64 ``tanh`` over [-20, 20] the kernel's error is at most 3.4e-7, within the
+1e-6 absolute agreement with ``torch.tanh`` that ``tests/deep/test_fast_tanh.py`` requires; NaN
+propagates, ``±inf`` maps to the value at ``±9`` (within 6e-8 of ``±1``). The backward pass is
+``g · (1 - y²)`` from the saved output, as ``torch.tanh``'s own.
+
+The kernel is compiled on first use with the system C compiler (``$CC``, else ``cc``) into a cache
+folder (``$FPO_REF_CACHE`` or ``~/.cache/fpo_ref``) and loaded with ``ctypes``. Where no compiler is
+available, :func:`available` is ``False`` and :func:`resolve_impl` maps ``auto`` to ``torch``.
+Only contiguous-able float32 CPU tensors use the kernel; anything else falls back to ``torch.tanh``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import torch
+from torch import nn
+
+__all__ = ["IMPLS", "Tanh", "available", "build_error", "fast_tanh", "resolve_impl"]
+
+#: Values of the ``--tanh-impl`` option: ``auto`` resolves to ``fast`` when the kernel builds.
+IMPLS = ("auto", "fast", "torch")
+
+# x·P(s)/Q(s) with s = x²/81 on [-9, 9] (benchmarks/fit_tanh.py, Lawson-weighted least squares).
+_P = (1.0, 11.077847480773926, 25.351329803466797, 14.839729309082031, 1.3086801767349243,
+      -0.0421321876347065)
+_Q = (1.0, 38.07784652709961, 178.6533660888672, 208.91285705566406, 55.17503356933594)
+_CLIP = 9.0
+
+
+def _horner(coef: tuple[float, ...]) -> str:
+    expr = f"{coef[-1]!r}f"
+    for c in reversed(coef[:-1]):
+        expr = f"({expr} * s + {c!r}f)"
+    return expr
+
+
+_SOURCE = f"""
+#include <stddef.h>
+void fpo_tanh_forward(const float *restrict x, float *restrict y, ptrdiff_t n) {{
+#pragma omp simd
+    for (ptrdiff_t i = 0; i < n; ++i) {{
+        float v = x[i];
+        v = v > {_CLIP}f ? {_CLIP}f : v;   /* comparisons keep NaN: NaN > c and NaN < c are false */
+        v = v < -{_CLIP}f ? -{_CLIP}f : v;
+        float s = v * v * (1.0f / {_CLIP * _CLIP}f);
+        float t = v * {_horner(_P)} / {_horner(_Q)};
+        t = t > 1.0f ? 1.0f : t;   /* the fit overshoots 1 by an ulp near the clip */
+        y[i] = t < -1.0f ? -1.0f : t;
+    }}
+}}
+void fpo_tanh_backward(const float *restrict g, const float *restrict y, float *restrict out,
+                       ptrdiff_t n) {{
+#pragma omp simd
+    for (ptrdiff_t i = 0; i < n; ++i) out[i] = g[i] * (1.0f - y[i] * y[i]);
+}}
+"""
+
+# No -ffast-math: it would allow the compiler to drop NaN propagation and to reassociate.
+_FLAGS = ("-O3", "-fPIC", "-shared", "-fno-math-errno", "-fno-trapping-math", "-fopenmp-simd")
+_ARCH_FLAGS = (("-march=native",), ())
+
+_build_error: str | None = None
+
+
+def _cache_dir() -> Path:
+    root = os.environ.get("FPO_REF_CACHE")
+    return Path(root) if root else Path.home() / ".cache" / "fpo_ref"
+
+
+def _compile(cc: str, out: Path) -> str | None:
+    """Compile the kernel into ``out`` (atomically); returns an error text or ``None``."""
+    errors = []
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(tmp) / "fpo_tanh.c"
+        src.write_text(_SOURCE, encoding="utf-8")
+        for arch in _ARCH_FLAGS:
+            lib = Path(tmp) / "fpo_tanh.so"
+            cmd = [cc, *_FLAGS, *arch, str(src), "-o", str(lib)]
+            try:
+                proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+            except (OSError, subprocess.TimeoutExpired) as exc:
+                errors.append(f"{' '.join(cmd)}: {exc}")
+                continue
+            if proc.returncode == 0:
+                out.parent.mkdir(parents=True, exist_ok=True)
+                fd, tmp_lib = tempfile.mkstemp(dir=out.parent, suffix=".so.tmp")
+                os.close(fd)
+                shutil.copyfile(lib, tmp_lib)
+                os.replace(tmp_lib, out)
+                return None
+            errors.append(f"{' '.join(cmd)}: {proc.stderr.strip()[:500]}")
+    return "; ".join(errors)
+
+
+@functools.cache
+def _library() -> ctypes.CDLL | None:
+    global _build_error
+    cc = os.environ.get("CC", "cc")
+    if shutil.which(cc) is None:
+        _build_error = f"no C compiler ({cc!r} not found; set CC)"
+        return None
+    key = hashlib.sha256("\0".join((_SOURCE, cc, *_FLAGS, platform.machine(), sys.platform))
+                         .encode()).hexdigest()[:16]
+    path = _cache_dir() / f"fpo_tanh-{key}.so"
+    if not path.exists():
+        try:
+            err = _compile(cc, path)
+        except OSError as exc:  # e.g. a read-only cache folder
+            err = f"cannot write {path}: {exc}"
+        if err is not None:
+            _build_error = err
+            return None
+    try:
+        lib = ctypes.CDLL(str(path))
+    except OSError as exc:
+        _build_error = f"cannot load {path}: {exc}"
+        return None
+    for name, n_ptr in (("fpo_tanh_forward", 2), ("fpo_tanh_backward", 3)):
+        fn = getattr(lib, name)
+        fn.argtypes = [ctypes.c_void_p] * n_ptr + [ctypes.c_ssize_t]
+        fn.restype = None
+    return lib
+
+
+def available() -> bool:
+    """Whether the compiled kernel can be used on this machine (builds it on first call)."""
+    return _library() is not None
+
+
+def build_error() -> str | None:
+    """Why the kernel is unavailable (``None`` when it is available or was not tried)."""
+    _library()
+    return _build_error
+
+
+def resolve_impl(impl: str) -> str:
+    """``auto`` -> ``fast`` if :func:`available` else ``torch``; ``fast`` without a kernel is an error."""
+    if impl not in IMPLS:
+        raise ValueError(f"tanh_impl must be one of {', '.join(IMPLS)}, got {impl!r}")
+    if impl == "auto":
+        return "fast" if available() else "torch"
+    if impl == "fast" and not available():
+        raise RuntimeError(f"the fast tanh kernel is unavailable: {build_error()}; use --tanh-impl torch")
+    return impl
+
+
+def _usable(x: torch.Tensor) -> bool:
+    return x.dtype == torch.float32 and x.device.type == "cpu" and _library() is not None
+
+
+def _backward(grad: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    grad = grad.contiguous()
+    out = torch.empty_like(grad)
+    _library().fpo_tanh_backward(grad.data_ptr(), y.data_ptr(), out.data_ptr(), grad.numel())
+    return out
+
+
+class _FastTanh(torch.autograd.Function):
+    """``y = tanh(x)`` into a new tensor; ``dx = dy (1 - y²)``."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor) -> torch.Tensor:
+        x = x.contiguous()
+        y = torch.empty_like(x)
+        _library().fpo_tanh_forward(x.data_ptr(), y.data_ptr(), x.numel())
+        ctx.save_for_backward(y)
+        return y
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+        return _backward(grad, ctx.saved_tensors[0])
+
+
+class _FastTanhInplace(torch.autograd.Function):
+    """``x <- tanh(x)`` in place (``x`` contiguous); autograd's version counter guards other users."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor) -> torch.Tensor:
+        _library().fpo_tanh_forward(x.data_ptr(), x.data_ptr(), x.numel())
+        ctx.mark_dirty(x)
+        ctx.save_for_backward(x)
+        return x
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+        return _backward(grad, ctx.saved_tensors[0])
+
+
+def fast_tanh(x: torch.Tensor, inplace: bool = False) -> torch.Tensor:
+    """``tanh(x)`` by the compiled kernel for float32 CPU tensors, else ``torch.tanh(x)``.
+
+    ``inplace=True`` overwrites ``x`` (as ``torch.tanh_``), which saves an allocation; it requires
+    a contiguous ``x`` that is not a leaf requiring grad, else the result is computed out of place.
+
+    >>> x = torch.linspace(-3, 3, 7)
+    >>> bool((fast_tanh(x) - torch.tanh(x)).abs().max() < 1e-6)
+    True
+    """
+    if not isinstance(x, torch.Tensor):
+        raise TypeError(f"x must be a torch.Tensor, got {type(x).__name__}")
+    if not _usable(x):
+        return torch.tanh_(x) if inplace and not (x.is_leaf and x.requires_grad) else torch.tanh(x)
+    if inplace and x.is_contiguous() and not (x.is_leaf and x.requires_grad):
+        return _FastTanhInplace.apply(x)
+    return _FastTanh.apply(x)
+
+
+class Tanh(nn.Module):
+    """``nn.Tanh`` with a choice of implementation: ``fast`` (the kernel) or ``torch``.
+
+    ``inplace=True`` overwrites the input (like ``nn.ReLU(inplace=True)``); :func:`fpo_ref.deep.
+    networks.mlp` uses it after each hidden ``nn.Linear``, whose output nothing else reads.
+    """
+
+    def __init__(self, impl: str = "torch", inplace: bool = False):
+        super().__init__()
+        if impl not in ("fast", "torch"):
+            raise ValueError(f"impl must be 'fast' or 'torch' (resolve 'auto' first), got {impl!r}")
+        self.impl, self.inplace = impl, inplace
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.impl == "fast":
+            return fast_tanh(x, inplace=self.inplace)
+        return torch.tanh(x)
+
+    def extra_repr(self) -> str:
+        return f"impl={self.impl!r}, inplace={self.inplace}"
