@@ -1,0 +1,1 @@
+"""Example adapters for ``python -m fpo_ref.conformance check`` (docs/conformance.md)."""
