@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
 STAMP := $(VENV)/.installed
 
-.PHONY: setup test test-slow lint train demo bench clean
+.PHONY: setup test test-slow test-sg-physics lint train demo bench clean
 
 setup: $(STAMP)
 
@@ -20,6 +20,27 @@ test: $(STAMP)
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -m slow tests proofs_check
+
+# The fidelity tests under Safety-Gymnasium 1.0.0's own engine (MuJoCo 2.3.3, NumPy 1.x), where they must be
+# bit-identical (docs/environments.md). Its own venv, under the ignored build/: the sg-physics extra conflicts
+# with the base mujoco>=3.1 pin, so the package goes in with --no-deps beside the extra, gymnasium[mujoco] and
+# the test tools.
+VENV_SG := build/venv-sg
+PY_SG := $(VENV_SG)/bin/python
+STAMP_SG := $(VENV_SG)/.installed
+
+$(STAMP_SG): pyproject.toml
+	test -x $(PY_SG) || $(PYTHON) -m venv $(VENV_SG)
+	$(PY_SG) -c "import tomllib; p = tomllib.load(open('pyproject.toml', 'rb'))['project']; \
+	extras = p['optional-dependencies']; \
+	print(*extras['sg-physics'], *[d for d in p['dependencies'] if d.startswith('gymnasium')], \
+	*[d for d in extras['test'] if not d.startswith('ruff')], sep='\n')" > $(VENV_SG)/requirements.txt
+	$(PY_SG) -m pip install -r $(VENV_SG)/requirements.txt
+	$(PY_SG) -m pip install --no-deps -e .
+	touch $(STAMP_SG)
+
+test-sg-physics: $(STAMP_SG)
+	FPO_REQUIRE_SG_PHYSICS=1 $(PY_SG) -m pytest -p no:cacheprovider -q tests/deep/test_sg_fidelity_velocity.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

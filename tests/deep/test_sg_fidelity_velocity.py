@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import functools
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -245,6 +246,12 @@ def test_reset_reproduces_the_recorded_start_state(env_id):
             np.testing.assert_array_equal(ours.obs0, rec["obs0"])
         else:
             np.testing.assert_allclose(ours.obs0, rec["obs0"], rtol=0, atol=RESET_OBS_ATOL)
+
+
+def test_engine_is_safety_gymnasiums_where_required():
+    """``make test-sg-physics`` sets FPO_REQUIRE_SG_PHYSICS=1, so a wrong venv fails instead of skipping."""
+    if os.environ.get("FPO_REQUIRE_SG_PHYSICS") == "1":
+        assert SG_PHYSICS, f"MuJoCo {mujoco.__version__}, NumPy {np.__version__}"
 
 
 @pytest.mark.skipif(not SG_PHYSICS, reason="needs Safety-Gymnasium's engine: MuJoCo 2.3.3 and NumPy < 2 "
