@@ -38,6 +38,9 @@ Paper objects
 ``value_loss``               Eq. (17)
 ``clipped_policy_loss``      Eq. (18)
 ``lagrangian_advantage``     PPO-Lagrangian baseline (OmniSafe)
+``region_mixed_advantage``   ``Ā`` with the released code's departures as switches
+``released_advantage``       the released code's mixed advantage (not in the paper)
+``released_multiplier_terms``  the released code's objectives of ``β`` and ``λ_out``
 ===========================  =====================================================
 
 ``gae_reference`` and ``cdf_gae_reference`` are slow float64 loops over the closed-form sums, for
@@ -48,6 +51,7 @@ from fpo_ref.core.advantages import cdf_gae, cdf_gae_reference, gae, gae_referen
 from fpo_ref.core.lagrangian import lagrangian_advantage
 from fpo_ref.core.losses import clipped_policy_loss, feasibility_loss, feasibility_target, value_loss
 from fpo_ref.core.region import beta_increment, beta_step, region_weight, region_wise_advantage
+from fpo_ref.core.released import region_mixed_advantage, released_advantage, released_multiplier_terms
 from fpo_ref.core.targets import cdf_target, cdf_td_error
 
 __all__ = [
@@ -63,7 +67,10 @@ __all__ = [
     "gae",
     "gae_reference",
     "lagrangian_advantage",
+    "region_mixed_advantage",
     "region_weight",
     "region_wise_advantage",
+    "released_advantage",
+    "released_multiplier_terms",
     "value_loss",
 ]

@@ -11,10 +11,14 @@ and the scalar they adapt (Sec. 4.4, Algorithm 1):
   Eq. (16), and ``β`` stepped by Eq. (14) once per epoch (``--beta-update epoch``, the default) or
   after every policy minibatch (``--beta-update minibatch``).
 
-Two ablation switches reproduce where the authors' released code departs from the paper:
-``--feasible-mask target`` decides the region and ``α`` from the GAE target ``F_phi + A_F``
-instead of ``F_phi``, and ``--beta-optimizer adam`` moves ``β`` with Adam on the Eq. (14)
-increment instead of the plain step (docs/algorithm.md).
+``--variant released`` is the authors' released code (shared/notes/released_fpo.md), a preset of
+switches that are each a flag of their own (docs/algorithm.md, "The released variant"): a linear
+``F_phi`` with the release's rollout clipping (``--f-output linear``), the region from the GAE
+target with a strict ``<`` and violating steps excluded (``--feasible-mask target_strict``), a
+second multiplier ``λ_out`` (``--lam-out``), a recovery critic ``R_psi`` whose advantage drives
+violating steps (``--recovery-critic``), the mixed advantage standardised over the epoch
+(``--standardize-mixed``), ``β`` by Adam on the release's objective (``--beta-optimizer adam
+--beta-objective released``) and ``gamma_c`` 0.97.
 
 Every formula is a call into :mod:`fpo_ref.core`; the advantages are computed in float64 numpy.
 """
@@ -27,7 +31,7 @@ from torch import nn
 
 from fpo_ref import core
 from fpo_ref.deep import fast_tanh
-from fpo_ref.deep.config import Config
+from fpo_ref.deep.config import Config, apply_variant
 from fpo_ref.deep.networks import Critic, GaussianActor, RunningNorm
 from fpo_ref.deep.rollout import Rollout
 
@@ -49,11 +53,69 @@ def _standardise(x: np.ndarray) -> np.ndarray:
     return (x - x.mean()) / (x.std() + 1e-8)
 
 
+def released_stored_values(x: np.ndarray, x_next: np.ndarray, c: np.ndarray, terminated: np.ndarray,
+                           truncated: np.ndarray, gamma_c: float, kind: str
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The release's stored critic values and bootstraps for ``cdf_gae``, ``(T, n_envs)`` arrays.
+
+    ``x``/``x_next`` are the raw critic outputs at ``x_t``/``x_{t+1}`` (final observation at a path
+    end). ``kind="feasibility"`` (``F_phi``, the CDF of ``c``): the stored value is 1 where
+    ``c_t = 1`` and ``clip(F, 0, gamma_c)`` elsewhere. ``kind="recovery"`` (``R_psi``, the CDF of
+    ``1 - c``): 1 where ``c_t = 0`` and ``clip(R, 0, gamma_c)`` elsewhere. Within a path the next
+    value is the next step's stored one; at a time-out or the epoch's end it is the critic at the
+    last observation clipped to ``[0, 1]``; after termination it is ``F = 0`` and ``R = 1``.
+
+    Returns ``(x_t, x_next_t, terminated, truncated)`` for ``cdf_gae``: for the recovery critic a
+    termination is passed as a truncation with bootstrap 1, which is the release's ``R = 1``.
+    """
+    if kind not in ("feasibility", "recovery"):
+        raise ValueError(f"kind must be 'feasibility' or 'recovery', got {kind!r}")
+    violating = c > 0
+    forced = violating if kind == "feasibility" else ~violating
+    stored = np.where(forced, 1.0, np.clip(x, 0.0, gamma_c))
+    nxt = np.empty_like(stored)
+    nxt[:-1] = stored[1:]
+    end = terminated | truncated
+    end[-1] = True  # the epoch's end
+    nxt = np.where(end, np.clip(x_next, 0.0, 1.0), nxt)
+    if kind == "feasibility":
+        return stored, np.where(terminated, 0.0, nxt), terminated, truncated
+    return stored, np.where(terminated, 1.0, nxt), np.zeros_like(terminated), terminated | truncated
+
+
+class _Multiplier:
+    """A scalar ``λ ≥ 0`` stepped by Adam on ``-λ J`` and projected (OmniSafe's ``Lagrange``)."""
+
+    def __init__(self, init: float, lr: float):
+        self.param = torch.tensor(float(init), dtype=torch.float64, requires_grad=True)
+        self.opt = torch.optim.Adam([self.param], lr=lr)
+
+    @property
+    def value(self) -> float:
+        return float(self.param.detach())
+
+    def step(self, objective: float) -> None:
+        self.opt.zero_grad()
+        self.param.grad = torch.tensor(-float(objective), dtype=torch.float64)
+        self.opt.step()
+        with torch.no_grad():
+            self.param.clamp_(min=0.0)
+
+    def state_dict(self) -> dict:
+        return {"value": self.value, "opt": self.opt.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        with torch.no_grad():
+            self.param.fill_(float(state["value"]))
+        self.opt.load_state_dict(state["opt"])
+
+
 class Agent(nn.Module):
     """Actor, value critic and the feasibility (FPO) or cost (PPO-Lag) critic, with optimisers."""
 
     def __init__(self, obs_dim: int, act_dim: int, cfg: Config, generator: torch.Generator):
         super().__init__()
+        cfg = apply_variant(cfg)  # an unresolved config (e.g. a test's) gets the variant's switches
         self.cfg = cfg
         ppo = cfg.ppo
         self.algo = cfg.run.algo
@@ -61,8 +123,11 @@ class Agent(nn.Module):
         tanh = fast_tanh.resolve_impl(ppo.tanh_impl)
         self.actor = GaussianActor(obs_dim, act_dim, ppo.hidden_sizes, ppo.init_log_std, generator, tanh)
         self.v = Critic(obs_dim, ppo.hidden_sizes, generator, tanh_impl=tanh)
-        # FPO's F_phi (sigmoid-bounded for the CDF); PPO-Lag's and the CVF ablation's cost critic.
-        bounded = self.algo == "fpo" and cfg.fpo.feasibility == "cdf"
+        fpo = cfg.fpo
+        # FPO's F_phi (sigmoid-bounded for the CDF, linear with --f-output linear); PPO-Lag's and
+        # the CVF ablation's cost critic.
+        self.cdf = self.algo == "fpo" and fpo.feasibility == "cdf"
+        bounded = self.cdf and fpo.f_output == "sigmoid"
         self.f = Critic(obs_dim, ppo.hidden_sizes, generator, bounded=bounded, tanh_impl=tanh)
         self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=ppo.actor_lr)
         self.opt_v = torch.optim.Adam(self.v.parameters(), lr=ppo.critic_lr)
@@ -74,6 +139,14 @@ class Agent(nn.Module):
         self.opt_beta = torch.optim.Adam([self._beta_t], lr=cfg.fpo.beta_lr)
         self.multiplier = nn.Parameter(torch.tensor(float(cfg.lagrange.lagrange_init)))
         self.opt_multiplier = torch.optim.Adam([self.multiplier], lr=cfg.lagrange.lagrange_lr)
+        # The released variant: lam_out, and the recovery critic R_psi (made last, so that the
+        # other networks start as without it).
+        self.lam_out = _Multiplier(fpo.lam_out_init, fpo.lam_out_lr) if self.cdf and fpo.lam_out else None
+        self.rc = None
+        if self.cdf and fpo.recovery_critic:
+            self.rc = Critic(obs_dim, ppo.hidden_sizes, generator, tanh_impl=tanh)
+            self.opt_rc = torch.optim.Adam(self.rc.parameters(), lr=ppo.critic_lr)
+        self.critic_names = ("v", "f") if self.rc is None else ("v", "f", "rc")
 
     # ---- acting ---------------------------------------------------------------------------
     def observe(self, raw: np.ndarray, update: bool = True) -> torch.Tensor:
@@ -101,8 +174,11 @@ class Agent(nn.Module):
         fpo = self.cfg.fpo
         return self.algo == "fpo" and fpo.feasibility == "cdf" and fpo.clip_f_target
 
-    def critics(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.v(obs), self.f(obs)
+    def critics(self, obs: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """The critics' values at ``obs``, in the order of ``critic_names``."""
+        if self.rc is None:
+            return self.v(obs), self.f(obs)
+        return self.v(obs), self.f(obs), self.rc(obs)
 
     # ---- advantages -----------------------------------------------------------------------
     def advantages(self, ro: Rollout) -> Advantages:
@@ -110,23 +186,46 @@ class Agent(nn.Module):
         ppo, fpo = self.cfg.ppo, self.cfg.fpo
         adv_r = core.gae(ro.r, ro.v, ro.v_next, ro.terminated, ro.truncated, ppo.gamma, ppo.lam)
         c = (ro.cost > 0).astype(np.float64)
-        if self.algo == "fpo" and fpo.feasibility == "cdf":
+        f, arrays = ro.f, {}
+        if self.cdf and fpo.f_output == "linear":  # the release's stored values and bootstraps
+            f, f_next, term, trunc = released_stored_values(ro.f, ro.f_next, c, ro.terminated, ro.truncated,
+                                                            ppo.cost_gamma, "feasibility")
+            adv_f = core.cdf_gae(c, f, f_next, term, trunc, ppo.cost_gamma, ppo.lam_c)
+        elif self.cdf:
             adv_f = core.cdf_gae(c, ro.f, ro.f_next, ro.terminated, ro.truncated, ppo.cost_gamma,
                                  ppo.lam_c)
         else:  # the discounted cost value: PPO-Lag's cost critic and FPO's CVF ablation
             adv_f = core.gae(ro.cost, ro.f, ro.f_next, ro.terminated, ro.truncated, ppo.cost_gamma,
                              ppo.lam_c)
+        if self.rc is not None:  # the recovery critic: the CDF of 1 - c with the release's values
+            rc, rc_next, term, trunc = released_stored_values(ro.rc, ro.rc_next, c, ro.terminated,
+                                                              ro.truncated, ppo.cost_gamma, "recovery")
+            arrays.update(rc=rc, adv_rc=core.cdf_gae(1.0 - c, rc, rc_next, term, trunc, ppo.cost_gamma,
+                                                     ppo.lam_c))
         flat = {k: np.asarray(v).reshape(-1) for k, v in
-                {"adv_r": adv_r, "adv_f": adv_f, "v": ro.v, "f": ro.f}.items()}
+                {"adv_r": adv_r, "adv_f": adv_f, "v": ro.v, "f": f, "c": c, **arrays}.items()}
         norm = _standardise if ppo.adv_normalize else (lambda x: x)
         flat["adv_r_n"] = norm(flat["adv_r"])
         flat["adv_f_n"] = norm(flat["adv_f"])
+        flat["violating"] = flat.pop("c") > 0
         if fpo.feasible_mask == "target":  # Eq. (16)'s target, clipped as the F_phi regression clips it
             flat["f_mask"] = core.feasibility_target(flat["f"], flat["adv_f"], clip=self.clip_f_target)
+        elif fpo.feasible_mask == "target_strict":  # the release: unclipped target, strict <, c = 0
+            flat["f_mask"] = core.feasibility_target(flat["f"], flat["adv_f"])
         else:
             flat["f_mask"] = flat["f"]
-        flat["feasible"] = flat["f_mask"] <= fpo.eps
+        if fpo.feasible_mask == "target_strict":
+            flat["feasible"] = ~flat["violating"] & (flat["f_mask"] < fpo.eps)
+        else:
+            flat["feasible"] = flat["f_mask"] <= fpo.eps
         return Advantages(**flat)
+
+    @property
+    def mixes_released(self) -> bool:
+        """Whether ``Ā`` takes any of the release's departures (else Sec. 4.4's formula as it is)."""
+        fpo = self.cfg.fpo
+        return self.cdf and (fpo.lam_out or fpo.recovery_critic or fpo.standardize_mixed
+                             or fpo.feasible_mask == "target_strict")
 
     def policy_advantage(self, a: Advantages, idx: np.ndarray) -> np.ndarray:
         """``Ā`` of the algorithm for the samples ``idx`` (uses the current ``β`` / ``λ``)."""
@@ -134,8 +233,19 @@ class Agent(nn.Module):
             return a.adv_r_n[idx]
         if self.algo == "ppo_lag":
             return core.lagrangian_advantage(a.adv_r_n[idx], a.adv_f_n[idx], float(self.multiplier.detach()))
-        return core.region_wise_advantage(a.adv_r_n[idx], a.adv_f_n[idx], a.f_mask[idx], self.cfg.fpo.eps,
-                                          self.beta)
+        if not self.mixes_released:
+            return core.region_wise_advantage(a.adv_r_n[idx], a.adv_f_n[idx], a.f_mask[idx], self.cfg.fpo.eps,
+                                              self.beta)
+        return self.mixed_advantage(a)[idx]
+
+    def mixed_advantage(self, a: Advantages) -> np.ndarray:
+        """``Ā`` over the whole epoch with the release's switches (standardised if so configured)."""
+        fpo = self.cfg.fpo
+        rc = {} if self.rc is None else {"adv_rc": a.adv_rc, "violating": a.violating}
+        lam_out = None if self.lam_out is None else self.lam_out.value
+        adv = core.region_mixed_advantage(a.adv_r_n, a.adv_f_n, a.f_mask, a.feasible, fpo.eps, self.beta,
+                                          lam_out=lam_out, **rc)
+        return _standardise(adv) if fpo.standardize_mixed else adv
 
     # ---- the exponent (FPO) ---------------------------------------------------------------
     def step_beta(self, f: np.ndarray, adv_f: np.ndarray, ratio: np.ndarray) -> None:
@@ -145,7 +255,14 @@ class Agent(nn.Module):
         if fpo.beta_optimizer == "step":
             self.beta = core.beta_step(self.beta, f, adv_f, ratio, gamma, fpo.eps, fpo.beta_lr)
             return
-        g = core.beta_increment(f, adv_f, ratio, gamma, fpo.eps)
+        self._step_beta_by(core.beta_increment(f, adv_f, ratio, gamma, fpo.eps))
+
+    def _step_beta_by(self, g: float) -> None:
+        """Move ``β`` by the ascent value ``g >= 0``: ``β += η g`` or an Adam step on ``-g``."""
+        fpo = self.cfg.fpo
+        if fpo.beta_optimizer == "step":
+            self.beta = self.beta + fpo.beta_lr * g
+            return
         with torch.no_grad():
             self._beta_t.fill_(self.beta)
         self.opt_beta.zero_grad()
@@ -188,7 +305,9 @@ class Agent(nn.Module):
         t = {k: torch.as_tensor(getattr(a, k), dtype=torch.float32) for k in ("adv_r", "adv_f", "v", "f")}
         n = obs.shape[0]
         batch = min(ppo.batch_size, n)
-        sums = {"loss_pi": 0.0, "loss_v": 0.0, "loss_f": 0.0, "clip_frac": 0.0, "entropy": 0.0}
+        if self.rc is not None:
+            t.update({k: torch.as_tensor(getattr(a, k), dtype=torch.float32) for k in ("rc", "adv_rc")})
+        sums = dict.fromkeys(("loss_pi", "loss_v", "loss_f", "loss_rc", "clip_frac", "entropy"), 0.0)
         steps = iters = 0
         kl = 0.0
         for _ in range(ppo.update_iters):
@@ -202,6 +321,9 @@ class Agent(nn.Module):
                 if self.algo != "ppo":
                     sums["loss_f"] += self._critic_step(self.f, self.opt_f, core.feasibility_loss(
                         self.f(obs[ti]), t["f"][ti], t["adv_f"][ti], clip_target=self.clip_f_target))
+                if self.rc is not None:  # R_psi regresses on its GAE target, unclipped (the release)
+                    sums["loss_rc"] += self._critic_step(self.rc, self.opt_rc, core.feasibility_loss(
+                        self.rc(obs[ti]), t["rc"][ti], t["adv_rc"][ti]))
                 dist = self.actor.distribution(obs[ti])
                 ratio = torch.exp(dist.log_prob(act[ti]).sum(-1) - logp_old[ti])
                 adv_bar = torch.as_tensor(self.policy_advantage(a, idx), dtype=torch.float32)
@@ -224,11 +346,21 @@ class Agent(nn.Module):
                 kl = float(torch.distributions.kl_divergence(old_dist, new_dist).sum(-1).mean())
             if kl > ppo.target_kl:
                 break
-        if self.algo == "fpo" and fpo.beta_update == "epoch":  # one Eq. (14) step on the whole batch
-            with torch.no_grad():
-                ratio_all = torch.exp(self.actor.log_prob(obs, act) - logp_old)
-            self.step_beta(a.f, a.adv_f, ratio_all.double().numpy())
+        if self.algo == "fpo" and (fpo.beta_update == "epoch" or self.lam_out is not None):
+            with torch.no_grad():  # the ratio of the updated actor on the whole batch
+                ratio_all = torch.exp(self.actor.log_prob(obs, act) - logp_old).double().numpy()
+            j_beta, j_lam = core.released_multiplier_terms(a.f, a.adv_f, ratio_all, a.feasible,
+                                                           self.cfg.ppo.cost_gamma, fpo.eps)
+            if fpo.beta_update == "epoch":  # one step of beta on the whole batch
+                if fpo.beta_objective == "released":
+                    self._step_beta_by(j_beta)
+                else:
+                    self.step_beta(a.f, a.adv_f, ratio_all)
+            if self.lam_out is not None:
+                self.lam_out.step(j_lam)
         out = {k: v / max(steps, 1) for k, v in sums.items()}
+        if self.rc is None:
+            out["loss_rc"] = float("nan")
         returns = a.v + a.adv_r
         var = np.var(returns)
         out.update(
@@ -236,7 +368,9 @@ class Agent(nn.Module):
             update_iters=float(iters),
             explained_variance=float(1 - np.var(returns - a.v) / var) if var > 0 else float("nan"),
             feasible_share=float(np.mean(a.feasible)) if self.algo == "fpo" else float("nan"),
+            violating_share=float(np.mean(a.violating)),
             beta=self.beta,
+            lam_out=float("nan") if self.lam_out is None else self.lam_out.value,
             multiplier=float(self.multiplier.detach()),
             log_std=float(self.actor.log_std.detach().mean()),
         )

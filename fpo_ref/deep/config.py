@@ -19,12 +19,16 @@ from typing import Any, get_type_hints
 
 __all__ = [
     "ALGOS",
+    "VARIANTS",
+    "VARIANT_COST_GAMMA",
+    "VARIANT_SWITCHES",
     "Config",
     "ConfigError",
     "FPOConfig",
     "LagrangeConfig",
     "PPOConfig",
     "RunConfig",
+    "apply_variant",
     "build_parser",
     "config_from_args",
     "config_from_dict",
@@ -33,6 +37,21 @@ __all__ = [
 ]
 
 ALGOS = ("fpo", "ppo", "ppo_lag")
+VARIANTS = ("paper", "released")
+
+#: The switches that ``--variant`` presets (FPO only): value under ``paper`` and under ``released``.
+#: ``cost_gamma`` (a PPO field) is preset too: 0.95 (Table 1) and 0.97 (the release's FPO.yaml).
+VARIANT_SWITCHES: dict[str, tuple[Any, Any]] = {
+    "f_output": ("sigmoid", "linear"),
+    "feasible_mask": ("critic", "target_strict"),
+    "clip_f_target": (True, False),
+    "lam_out": (False, True),
+    "recovery_critic": (False, True),
+    "standardize_mixed": (False, True),
+    "beta_optimizer": ("step", "adam"),
+    "beta_objective": ("eq14", "released"),
+}
+VARIANT_COST_GAMMA = (0.95, 0.97)
 
 
 class ConfigError(ValueError):
@@ -65,7 +84,8 @@ class PPOConfig:
     """The PPO machinery shared by all algorithms (Table 1, 'Shared' and 'PPO' rows)."""
 
     gamma: float = _f(0.99, "reward discount factor (Table 1: 0.99)")
-    cost_gamma: float = _f(0.95, "cost discount factor, also the CDF's discount (Table 1: 0.95)")
+    cost_gamma: float | None = _f(None, "cost discount factor, also the CDF's discount (Table 1: 0.95; "
+                                  "--variant released: 0.97, the authors' FPO.yaml)")
     lam: float = _f(0.95, "GAE lambda for the reward (Table 1: 0.95)")
     lam_c: float = _f(0.95, "GAE lambda for the CDF / cost (Table 1: 0.95)")
     batch_size: int | None = _f(None, "minibatch size (Table 1: 4000 for velocity tasks, 20000 for "
@@ -112,17 +132,39 @@ class FPOConfig:
     beta_lr: float = _f(0.035, "learning rate eta of the beta step, Eq. (14) (Table 1: 0.035)")
     feasibility: str = _f("cdf", "feasibility function: cdf (Definition 4) or cvf (a discounted cost "
                           "value function; the Sec. 4.2 comparison)")
-    clip_f_target: bool = _f(True, "clip the CDF regression target to [0, 1] (Sec. 4.2)")
+    variant: str = _f("paper", "which FPO: paper (Sec. 4.4 as printed, sign-corrected) or released (the "
+                      "authors' released code, shared/notes/released_fpo.md): a preset of the switches "
+                      "below that are not given, and of --cost-gamma; docs/algorithm.md compares them")
+    clip_f_target: bool | None = _f(None, "clip the CDF regression target to [0, 1] (Sec. 4.2; paper: true, "
+                                    "released: false)")
+    f_output: str | None = _f(None, "output of the feasibility critic: sigmoid, in (0, 1) (paper), or "
+                              "linear with the release's rollout clipping (stored F = 1 at violating steps, "
+                              "clip(F, 0, gamma_c) elsewhere, bootstraps clipped to [0, 1]; released)")
+    lam_out: bool | None = _f(None, "the release's second multiplier lam_out: outside the region the "
+                              "advantage (A - lam_out A_F) / (1 + lam_out) instead of -A_F, inside the "
+                              "weight w + (1 - w) / (1 + lam_out) (paper: false, released: true)")
+    lam_out_init: float = _f(0.001, "initial lam_out (the release: 0.001)")
+    lam_out_lr: float = _f(0.35, "Adam learning rate of lam_out, stepped once per epoch after the update "
+                           "(the release: 0.35)")
+    recovery_critic: bool | None = _f(None, "a fourth network R_psi, the CDF of 1 - c, whose advantage "
+                                      "drives the policy at violating steps (paper: false, released: true)")
+    standardize_mixed: bool | None = _f(None, "standardise the mixed advantage over the epoch before the "
+                                        "policy loss (paper: false, released: true)")
+    beta_objective: str | None = _f(None, "what beta ascends: eq14 (the Eq. (14) increment, a mean over all "
+                                    "samples with the ratio outside the positive part) or released (the mean "
+                                    "over feasible steps of (ratio A_F / (1 - gamma_c) + F - eps)+; requires "
+                                    "--beta-update epoch)")
     beta_update: str = _f("epoch", "when to apply Eq. (14): once per epoch over the whole batch (epoch) or "
                           "after every policy minibatch (minibatch, the literal reading of Algorithm 1, "
                           "which drives beta up 200x faster; docs/findings.md F-I-10)")
-    feasible_mask: str = _f("critic", "what decides the feasible region {F <= eps} and the weight alpha: the "
-                            "critic's F_phi(x) (critic, Sec. 4.4) or the GAE target F_phi(x) + A_F, clipped "
-                            "as the F_phi regression target is (target, the variant of the authors' "
-                            "released code; ablation)")
-    beta_optimizer: str = _f("step", "how the Eq. (14) increment g moves beta: the plain step "
-                             "beta += beta_lr * g (step, Eq. 14) or Adam with learning rate beta_lr on "
-                             "the gradient -g (adam, the variant of the authors' released code; ablation)")
+    feasible_mask: str | None = _f(None, "what decides the feasible region and the weight alpha: the "
+                                   "critic's F_phi(x) <= eps (critic, Sec. 4.4; paper), the GAE target "
+                                   "F_phi(x) + A_F <= eps, clipped as the F_phi regression target is "
+                                   "(target; ablation), or the unclipped GAE target < eps (strict) with "
+                                   "violating steps excluded (target_strict; released)")
+    beta_optimizer: str | None = _f(None, "how the increment g moves beta: the plain step "
+                                    "beta += beta_lr * g (step, Eq. 14; paper) or Adam with learning rate "
+                                    "beta_lr on the gradient -g (adam; released)")
 
 
 @dataclass(frozen=True)
@@ -166,7 +208,7 @@ def build_parser(prog: str = "python -m fpo_ref.deep.train") -> argparse.Argumen
             kind = hints[f.name]
             kwargs: dict[str, Any] = {"dest": f"{gname}.{f.name}", "help": f.metadata["help"],
                                       "default": argparse.SUPPRESS}
-            if kind is bool:
+            if kind in (bool, bool | None):
                 kwargs.update(type=_parse_bool, metavar="BOOL")
             elif kind == tuple[int, ...]:
                 kwargs.update(type=int, nargs="+", metavar="N")
@@ -235,6 +277,24 @@ def _task_defaults(env_id: str) -> dict[str, Any]:
     return {"actor_lr": actor_lr, "entropy_coef": entropy, "batch_size": 4000 if velocity else 20000}
 
 
+def apply_variant(cfg: Config) -> Config:
+    """Fill every switch of :data:`VARIANT_SWITCHES` and ``cost_gamma`` that is ``None`` from ``--variant``.
+
+    Baselines take the paper's values. :func:`resolve` calls this; it is also safe on a resolved
+    config (nothing is ``None`` then).
+    """
+    fpo = cfg.fpo
+    if fpo.variant not in VARIANTS:
+        raise ConfigError(f"--variant must be one of {', '.join(VARIANTS)}, got {fpo.variant!r}")
+    which = VARIANTS.index(fpo.variant) if cfg.run.algo == "fpo" else 0
+    fpo = dataclasses.replace(fpo, **{name: values[which] for name, values in VARIANT_SWITCHES.items()
+                                      if getattr(fpo, name) is None})
+    ppo = cfg.ppo
+    if ppo.cost_gamma is None:
+        ppo = dataclasses.replace(ppo, cost_gamma=VARIANT_COST_GAMMA[which])
+    return dataclasses.replace(cfg, ppo=ppo, fpo=fpo)
+
+
 def resolve(cfg: Config) -> Config:
     """Fill the task-dependent defaults and validate every field (ConfigError names the field)."""
     run, ppo, lag, fpo = cfg.run, cfg.ppo, cfg.lagrange, cfg.fpo
@@ -244,6 +304,12 @@ def resolve(cfg: Config) -> Config:
         raise ConfigError(f"unknown env {run.env!r}; known ids: {', '.join(known_env_ids())}")
     if run.algo not in ALGOS:
         raise ConfigError(f"algo must be one of {', '.join(ALGOS)}, got {run.algo!r}")
+    if fpo.variant not in VARIANTS:
+        raise ConfigError(f"--variant must be one of {', '.join(VARIANTS)}, got {fpo.variant!r}")
+    if run.algo != "fpo" and fpo.variant != "paper":
+        raise ConfigError(f"--variant {fpo.variant} applies to --algo fpo only, got --algo {run.algo}")
+    filled = apply_variant(cfg)
+    ppo, fpo = dataclasses.replace(ppo, cost_gamma=filled.ppo.cost_gamma), filled.fpo
     defaults = _task_defaults(run.env)
     ppo = dataclasses.replace(
         ppo,
@@ -295,8 +361,22 @@ def resolve(cfg: Config) -> Config:
         raise ConfigError(f"--beta-update must be minibatch or epoch, got {fpo.beta_update!r}")
     if fpo.feasibility not in ("cdf", "cvf"):
         raise ConfigError(f"--feasibility must be cdf or cvf, got {fpo.feasibility!r}")
-    if fpo.feasible_mask not in ("critic", "target"):
-        raise ConfigError(f"--feasible-mask must be critic or target, got {fpo.feasible_mask!r}")
+    if fpo.feasible_mask not in ("critic", "target", "target_strict"):
+        raise ConfigError("--feasible-mask must be critic, target or target_strict, "
+                          f"got {fpo.feasible_mask!r}")
     if fpo.beta_optimizer not in ("step", "adam"):
         raise ConfigError(f"--beta-optimizer must be step or adam, got {fpo.beta_optimizer!r}")
+    if fpo.f_output not in ("sigmoid", "linear"):
+        raise ConfigError(f"--f-output must be sigmoid or linear, got {fpo.f_output!r}")
+    if fpo.beta_objective not in ("eq14", "released"):
+        raise ConfigError(f"--beta-objective must be eq14 or released, got {fpo.beta_objective!r}")
+    if fpo.beta_objective == "released" and fpo.beta_update != "epoch":
+        raise ConfigError("--beta-objective released steps beta once per epoch; "
+                          "it requires --beta-update epoch")
+    if fpo.lam_out_init < 0 or fpo.lam_out_lr < 0:
+        raise ConfigError("--lam-out-init and --lam-out-lr must be non-negative")
+    released = {name: getattr(fpo, name) for name, values in VARIANT_SWITCHES.items()
+                if getattr(fpo, name) != values[0]}
+    if fpo.feasibility == "cvf" and set(released) - {"clip_f_target", "beta_optimizer", "feasible_mask"}:
+        raise ConfigError(f"--feasibility cvf takes the paper's switches; got {released}")
     return Config(run=run, ppo=ppo, lagrange=lag, fpo=fpo)

@@ -33,7 +33,8 @@ class Rollout:
     ``obs`` are normalised observations (float32 tensor), ``act`` the sampled (unclipped) actions,
     ``logp`` their log-probabilities under the rollout policy and ``mu``/``std`` its Gaussian (for
     the exact KL of the early stop); ``v``/``v_next`` the value critic at
-    ``x_t``/``x_{t+1}`` and ``f``/``f_next`` the feasibility (or cost) critic, float64 numpy.
+    ``x_t``/``x_{t+1}`` and ``f``/``f_next`` the feasibility (or cost) critic, float64 numpy;
+    ``rc``/``rc_next`` the recovery critic of the released variant (``None`` without one).
     """
 
     obs: torch.Tensor
@@ -49,6 +50,8 @@ class Rollout:
     v_next: np.ndarray
     f: np.ndarray
     f_next: np.ndarray
+    rc: np.ndarray | None = None
+    rc_next: np.ndarray | None = None
 
 
 @dataclass
@@ -95,14 +98,16 @@ def collect(envs, agent, horizon: int, seeds: list[int], generator: torch.Genera
     logp_buf = torch.zeros((horizon, n))
     mu_buf = torch.zeros((horizon, n, act_dim))
     std_buf = torch.zeros((horizon, n, act_dim))
-    arrays = {k: np.zeros((horizon, n)) for k in ("r", "cost", "v", "v_next", "f", "f_next")}
+    critic_names = agent.critic_names  # ("v", "f") or ("v", "f", "rc"), the order of agent.critics
+    arrays = {k: np.zeros((horizon, n)) for k in ("r", "cost", *critic_names,
+                                                  *(f"{c}_next" for c in critic_names))}
     term_buf = np.zeros((horizon, n), dtype=bool)
     trunc_buf = np.zeros((horizon, n), dtype=bool)
     ep_ret, ep_cost, ep_len = np.zeros(n), np.zeros(n), np.zeros(n, dtype=np.int64)
     stats = EpisodeStats([], [], [])
     obs = agent.observe(raw)
     with torch.no_grad():
-        v, f = agent.critics(obs)
+        values = agent.critics(obs)
     for t in range(horizon):
         with torch.no_grad():
             dist = agent.actor.distribution(obs)
@@ -113,19 +118,20 @@ def collect(envs, agent, horizon: int, seeds: list[int], generator: torch.Genera
         obs_next = agent.observe(raw_next)
         with torch.no_grad():
             # V(x_{t+1}) is the next step's V(x_t), except where the env was reset (take the final
-            # observation) and at the last step of the epoch.
-            v_new, f_new = agent.critics(obs_next)
-            v_next, f_next = v_new.clone(), f_new.clone()
+            # observation) and at the last step of the epoch. The same for every critic.
+            new_values = agent.critics(obs_next)
+            next_values = [x.clone() for x in new_values]
             if done.any():
                 idx = np.flatnonzero(done)
                 final = np.stack([info["final_obs"][i] for i in idx])
-                v_fin, f_fin = agent.critics(agent.observe(final, update=False))
-                v_next[idx], f_next[idx] = v_fin, f_fin
+                for nxt, fin in zip(next_values, agent.critics(agent.observe(final, update=False)),
+                                    strict=True):
+                    nxt[idx] = fin
         obs_buf[t], act_buf[t], logp_buf[t] = obs, act, logp
         mu_buf[t], std_buf[t] = dist.mean, dist.stddev
         arrays["r"][t], arrays["cost"][t] = r, cost
-        arrays["v"][t], arrays["f"][t] = v.numpy(), f.numpy()
-        arrays["v_next"][t], arrays["f_next"][t] = v_next.numpy(), f_next.numpy()
+        for name, now, nxt in zip(critic_names, values, next_values, strict=True):
+            arrays[name][t], arrays[f"{name}_next"][t] = now.numpy(), nxt.numpy()
         term_buf[t], trunc_buf[t] = term, trunc
         ep_ret += r
         ep_cost += cost
@@ -136,7 +142,7 @@ def collect(envs, agent, horizon: int, seeds: list[int], generator: torch.Genera
             stats.lengths.append(int(ep_len[i]))
             ep_ret[i] = ep_cost[i] = 0.0
             ep_len[i] = 0
-        obs, v, f = obs_next, v_new, f_new
+        obs, values = obs_next, new_values
         if on_step is not None:
             on_step(t + 1, stats)
     rollout = Rollout(obs_buf, act_buf, logp_buf, mu_buf, std_buf, terminated=term_buf,

@@ -52,7 +52,7 @@ __all__ = ["CSV_FIELDS", "main", "make_vector_env", "train"]
 CSV_FIELDS = (
     "epoch", "env_steps", "episodes", "ep_return", "ep_cost", "ep_length", "feasible_share", "beta",
     "multiplier", "loss_pi", "loss_v", "loss_f", "approx_kl", "clip_frac", "explained_variance",
-    "entropy", "log_std", "update_iters", "actor_lr", "time", "sps",
+    "entropy", "log_std", "update_iters", "actor_lr", "time", "sps", "violating_share", "lam_out", "loss_rc",
 )
 
 
@@ -102,6 +102,8 @@ def _agent_state(agent: Agent) -> dict:
         "opt_multiplier": agent.opt_multiplier.state_dict(),
         "opt_beta": agent.opt_beta.state_dict(),
         "beta": agent.beta,
+        "opt_rc": None if agent.rc is None else agent.opt_rc.state_dict(),
+        "lam_out": None if agent.lam_out is None else agent.lam_out.state_dict(),
     }
 
 
@@ -113,6 +115,10 @@ def _load_agent_state(agent: Agent, state: dict) -> None:
     agent.opt_multiplier.load_state_dict(state["opt_multiplier"])
     agent.opt_beta.load_state_dict(state["opt_beta"])
     agent.beta = float(state["beta"])
+    if agent.rc is not None:
+        agent.opt_rc.load_state_dict(state["opt_rc"])
+    if agent.lam_out is not None:
+        agent.lam_out.load_state_dict(state["lam_out"])
 
 
 def train(cfg: Config, resume: bool = False, out=sys.stdout) -> Path:
@@ -200,7 +206,9 @@ def train(cfg: Config, resume: bool = False, out=sys.stdout) -> Path:
             if show:
                 print(f"\repoch {epoch + 1}/{n_epochs}  steps {env_steps}  return {row['ep_return']:9.2f}  "
                       f"cost {row['ep_cost']:7.2f}  feasible {row['feasible_share']:.2f}  "
-                      f"beta {row['beta']:.4f}  lambda {row['multiplier']:.4f}  kl {row['approx_kl']:.4f}  "
+                      f"beta {row['beta']:.4f}  lambda {row['multiplier']:.4f}  "
+                      + (f"lam_out {row['lam_out']:.4f}  " if agent.lam_out is not None else "")
+                      + f"kl {row['approx_kl']:.4f}  "
                       f"{row['sps']:6.0f} steps/s", file=out, flush=True)
     finally:
         writer.close()

@@ -77,7 +77,7 @@ def test_every_config_field_has_a_flag_with_help(capsys):
         (["--feasibility", "hj"], "--feasibility must be cdf or cvf"),
         (["--beta-init", "0"], "--beta-init must be positive"),
         (["--beta-update", "sometimes"], "--beta-update must be minibatch or epoch"),
-        (["--feasible-mask", "gae"], "--feasible-mask must be critic or target"),
+        (["--feasible-mask", "gae"], "--feasible-mask must be critic, target or target_strict"),
         (["--beta-optimizer", "sgd"], "--beta-optimizer must be step or adam"),
     ],
 )
