@@ -1,8 +1,8 @@
 """The cases of the core functions (one list per protocol function).
 
 Inputs are small exact rationals; expected values come from :mod:`fpo_ref.conformance.exact_core`.
-Seeded rollouts (``random-*`` cases) use ``numpy.random.default_rng`` with fixed seeds and
-quarter-integer values, so they are the same on every machine.
+Seeded rollouts (``random-*`` cases) use :class:`~fpo_ref.conformance.rational.StableRng` with
+fixed seeds and quarter-integer values, so they are the same on every machine and numpy version.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import numpy as np
 from fpo_ref.conformance import exact_core as ex
 from fpo_ref.conformance.build import A, F, make_case
 from fpo_ref.conformance.protocol import by_name
+from fpo_ref.conformance.rational import StableRng
 from fpo_ref.conformance.tolerances import core_tolerance
 
 __all__ = ["CORE_BUILDERS", "core_cases"]
@@ -40,17 +41,19 @@ def _case(name: str, slug: str, description: str, paper: str, **inputs) -> dict:
 def _rollout(seed: int, n_steps: int, n_envs: int, p_term: float, p_trunc: float,
              p_viol: float = 0.0) -> dict[str, np.ndarray]:
     """A seeded rollout: quarter-integer values in [-2, 2], CDF values in eighths of [0, 1]."""
-    rng = np.random.default_rng(seed)
-    shape = (n_steps, n_envs)
+    rng = StableRng(seed)
+
+    def table(draw) -> np.ndarray:
+        return A([[draw() for _ in range(n_envs)] for _ in range(n_steps)])
 
     def quarters(lo: int, hi: int) -> np.ndarray:
-        return A(np.vectorize(lambda k: f"{k}/4")(rng.integers(lo, hi + 1, size=shape)).tolist())
+        return table(lambda: f"{rng.integers(lo, hi + 1)}/4")
 
     def eighths() -> np.ndarray:
-        return A(np.vectorize(lambda k: f"{k}/8")(rng.integers(0, 9, size=shape)).tolist())
+        return table(lambda: f"{rng.integers(0, 9)}/8")
 
     def flags(p: float) -> np.ndarray:
-        return A((rng.random(shape) < p).astype(int).tolist())
+        return table(lambda: int(rng.random() < p))
 
     term = flags(p_term)
     trunc = flags(p_trunc)

@@ -2,7 +2,8 @@
 
 The named models are those of ``docs/findings.md`` (ids in brackets), written from the text of
 each finding: every number is a small rational, so the expected values are exact.
-Random models are drawn with ``numpy.random.default_rng(seed)``: 2-8 states, 2-3 actions,
+Random models are drawn with :class:`~fpo_ref.conformance.rational.StableRng` (a fixed
+SplitMix64 stream, independent of the numpy version): 2-8 states, 2-3 actions,
 1-3 successors per pair and probabilities, rewards and discounts with small denominators.
 """
 
@@ -14,7 +15,7 @@ from fractions import Fraction
 import numpy as np
 
 from fpo_ref.conformance.exact_tabular import Model, feasible_region, max_feasible_region
-from fpo_ref.conformance.rational import fr_array
+from fpo_ref.conformance.rational import StableRng, fr_array
 
 __all__ = ["NamedModel", "findings_models", "random_model", "random_policy", "safe_policy"]
 
@@ -158,16 +159,16 @@ def findings_models() -> dict[str, NamedModel]:
 # ---------------------------------------------------------------------------------------------
 
 
-def _composition(rng: np.random.Generator, total: int, k: int) -> list[int]:
+def _composition(rng: StableRng, total: int, k: int) -> list[int]:
     if k == 1:
         return [total]
-    cuts = sorted(rng.choice(np.arange(1, total), size=k - 1, replace=False).tolist())
+    cuts = sorted(rng.sample(range(1, total), k - 1))
     return [b - a for a, b in zip([0, *cuts], [*cuts, total], strict=True)]
 
 
-def _distribution(rng: np.random.Generator, n: int, max_support: int) -> list[Fraction]:
-    k = int(rng.integers(1, min(n, max_support) + 1))
-    support = rng.choice(n, size=k, replace=False).tolist()
+def _distribution(rng: StableRng, n: int, max_support: int) -> list[Fraction]:
+    k = rng.integers(1, min(n, max_support) + 1)
+    support = rng.sample(range(n), k)
     denom = int(rng.choice([d for d in _DENOMS if d >= k]))
     parts = _composition(rng, denom, k)
     out = [Fraction(0)] * n
@@ -183,24 +184,24 @@ def random_model(seed: int, n_states: int, n_actions: int, gamma: Fraction | Non
     ``safe_sink=True`` makes action 0 of one safe state a self-loop, so that the maximal feasible
     region is not empty (as proofs_check does for the FPI checks).
     """
-    rng = np.random.default_rng(seed)
+    rng = StableRng(seed)
     P = [[_distribution(rng, n_states, max_support) for _ in range(n_actions)] for _ in range(n_states)]
-    n_viol = int(rng.integers(1, n_states))
-    viol = set(rng.choice(n_states, size=n_viol, replace=False).tolist())
+    n_viol = rng.integers(1, n_states)
+    viol = set(rng.sample(range(n_states), n_viol))
     c = [Fraction(int(x in viol)) for x in range(n_states)]
     if safe_sink:
         sink = min(x for x in range(n_states) if x not in viol)
         P[sink][0] = [Fraction(int(y == sink)) for y in range(n_states)]
     d_init = _distribution(rng, n_states, n_states)
-    r = [[Fraction(int(k), 4) for k in rng.integers(-4, 5, size=n_actions)] for _ in range(n_states)]
+    r = [[Fraction(rng.integers(-4, 5), 4) for _ in range(n_actions)] for _ in range(n_states)]
     if gamma is None:
-        gamma = GAMMAS[int(rng.integers(len(GAMMAS)))]
+        gamma = GAMMAS[rng.integers(0, len(GAMMAS))]
     return Model(fr_array(P), fr_array(r), fr_array(c), fr_array(d_init), gamma)
 
 
 def random_policy(seed: int, n_states: int, n_actions: int, kind: str) -> np.ndarray:
     """``kind``: ``full`` (every action positive), ``sparse`` or ``deterministic``."""
-    rng = np.random.default_rng(seed)
+    rng = StableRng(seed)
     rows = []
     for _ in range(n_states):
         if kind == "full":
@@ -209,7 +210,7 @@ def random_policy(seed: int, n_states: int, n_actions: int, kind: str) -> np.nda
         elif kind == "sparse":
             rows.append(_distribution(rng, n_actions, n_actions))
         elif kind == "deterministic":
-            u = int(rng.integers(n_actions))
+            u = rng.integers(0, n_actions)
             rows.append([Fraction(int(a == u)) for a in range(n_actions)])
         else:
             raise ValueError(f"unknown policy kind {kind!r}")
