@@ -83,7 +83,8 @@ def manifest_for(files: dict[str, str], command: str) -> dict:
             entry.update(kind="cases", function=function, cases=n_cases)
             total += n_cases
         entries[name] = entry
-    status = _git("status", "--porcelain", "--", "fpo_ref/core", "fpo_ref/tabular")
+    # Whether the code that determines the vectors differs from the recorded commit.
+    status = _git("status", "--porcelain", "--", "fpo_ref/core", "fpo_ref/tabular", "fpo_ref/conformance")
     manifest = {
         "kind": "manifest",
         "schema_version": SCHEMA_VERSION,
@@ -95,7 +96,7 @@ def manifest_for(files: dict[str, str], command: str) -> dict:
         "total_cases": total,
     }
     if status is not None:
-        manifest["math_modified_since_commit"] = bool(status)
+        manifest["source_modified_since_commit"] = bool(status)
     validate(manifest)
     return manifest
 

@@ -111,7 +111,7 @@ SCHEMA: dict[str, Any] = {
                 "suite_version": {"const": "v1"},
                 "fpo_ref_version": {"type": "string"},
                 "fpo_ref_commit": {"type": "string"},
-                "math_modified_since_commit": {"type": "boolean"},
+                "source_modified_since_commit": {"type": "boolean"},
                 "generated_by": {"type": "string"},
                 "total_cases": {"type": "integer", "minimum": 0},
                 "files": {

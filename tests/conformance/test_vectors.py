@@ -26,7 +26,7 @@ from fpo_ref.conformance.schema import SCHEMA, SchemaError, validate
 #: The committed vectors must stay small enough to review and to ship (issue: well under 2 MB).
 MAX_TOTAL_BYTES = 2_000_000
 #: Manifest fields that describe the source tree the vectors were generated from, not their content.
-VOLATILE_MANIFEST_FIELDS = ("fpo_ref_commit", "math_modified_since_commit")
+VOLATILE_MANIFEST_FIELDS = ("fpo_ref_commit", "source_modified_since_commit")
 
 
 @pytest.fixture(scope="module")
