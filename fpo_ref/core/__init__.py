@@ -24,24 +24,24 @@ Conventions
 
 Paper objects
 -------------
-===========================  =====================================================
-``cdf_target``               CDF Bellman target (Definition 4, Theorem 2, Sec. 4.2)
-``cdf_td_error``             ``δ_{F,t}`` (App. B.1)
-``gae``                      reward GAE (used in Eqs. (17), (18))
-``cdf_gae``                  GAE of the CDF (Eq. (15), App. B.1)
-``region_weight``            ``α(x)`` (Sec. 4.4)
-``region_wise_advantage``    ``Ā(x, u)`` (Sec. 4.4, sign-corrected)
-``beta_increment``           the increment of ``β`` in Eq. (14), before the step size
-``beta_step``                update of ``β`` (Eq. (14))
-``feasibility_target``       its regression target ``F_ϕk + A_F`` (Eq. (16))
-``feasibility_loss``         Eq. (16)
-``value_loss``               Eq. (17)
-``clipped_policy_loss``      Eq. (18)
-``lagrangian_advantage``     PPO-Lagrangian baseline (OmniSafe)
-``region_mixed_advantage``   ``Ā`` with the released code's departures as switches
-``released_advantage``       the released code's mixed advantage (not in the paper)
+=============================  =====================================================
+``cdf_target``                 CDF Bellman target (Definition 4, Theorem 2, Sec. 4.2)
+``cdf_td_error``               ``δ_{F,t}`` (App. B.1)
+``gae``                        reward GAE (used in Eqs. (17), (18))
+``cdf_gae``                    GAE of the CDF (Eq. (15), App. B.1)
+``region_weight``              ``α(x)`` (Sec. 4.4)
+``region_wise_advantage``      ``Ā(x, u)`` (Sec. 4.4, sign-corrected)
+``beta_increment``             the increment of ``β`` in Eq. (14), before the step size
+``beta_step``                  update of ``β`` (Eq. (14))
+``feasibility_target``         its regression target ``F_ϕk + A_F`` (Eq. (16))
+``feasibility_loss``           Eq. (16)
+``value_loss``                 Eq. (17)
+``clipped_policy_loss``        Eq. (18)
+``lagrangian_advantage``       PPO-Lagrangian baseline (OmniSafe)
+``region_mixed_advantage``     ``Ā`` with the released code's departures as switches
+``released_advantage``         the released code's mixed advantage (not in the paper)
 ``released_multiplier_terms``  the released code's objectives of ``β`` and ``λ_out``
-===========================  =====================================================
+=============================  =====================================================
 
 ``gae_reference`` and ``cdf_gae_reference`` are slow float64 loops over the closed-form sums, for
 tests and checks.
