@@ -347,6 +347,10 @@ def run_case(adapter: Any, fn: Function, case: dict, float32: bool = False) -> C
             else:
                 outputs = {name: getattr(raw, name) for name, _ in fn.outputs if hasattr(raw, name)}
     except Exception as exc:
+        if isinstance(adapter, ResultsFile) and isinstance(exc, LookupError):
+            result.reason = str(exc.args[0]) if exc.args else "no result"
+            result.abs_error = result.rel_error = result.ratio = math.inf
+            return result
         detail = "".join(traceback.format_exception_only(type(exc), exc)).strip()
         result.reason = f"raised {detail}"
         result.abs_error = result.rel_error = result.ratio = math.inf
