@@ -163,11 +163,15 @@ def test_errors_outputs_and_input_mutation_are_case_failures(vectors):
         def value(self, P, r, c, d_init, gamma, pi):
             return np.zeros(P.shape[0] + 1)
 
+        def cdf(self, P, r, c, d_init, gamma, pi):
+            return {}["missing"]  # a LookupError of the adapter's own is a failure, not a crash
+
     results = {r.function: r for r in run_cases(Faulty(), vectors)}
     assert all("raised ZeroDivisionError: nope" in c.reason for c in results["gae"].cases)
     assert all("modified its input(s) f" in c.reason for c in results["cdf_gae"].cases)
     assert all("NaN" in c.reason for c in results["region_weight"].cases)
     assert all("expected shape" in c.reason for c in results["value"].cases)
+    assert all("raised KeyError" in c.reason for c in results["cdf"].cases)
 
 
 def test_results_file_mode(tmp_path, capsys, vectors):
