@@ -471,11 +471,10 @@ class Report:
         head = (f"{'function':30s} {'layer':8s} {'cases':>5s} {'passed':>6s} {'worst abs err':>13s} "
                 f"{'worst rel err':>13s} {'err/tol':>8s}  tolerance")
         lines += ["", head, "-" * len(head)]
+        missing = [r.function for r in self.results if not r.provided]
         for r in self.results:
             label = r.function + (" (random)" if r.source == "random" else "")
             if not r.provided:
-                lines.append(f"{label:30s} {r.layer:8s} {'-':>5s} {'-':>6s} {'-':>13s} {'-':>13s} {'-':>8s}  "
-                             "not provided")
                 continue
             atol, rtol = r.worst("atol"), r.worst("rtol")
             tol = "exact" if atol == 0 and rtol == 0 else f"atol <= {atol:.1e}, rtol <= {rtol:.0e}"
@@ -483,6 +482,8 @@ class Report:
             lines.append(f"{label:30s} {r.layer:8s} {len(r.cases):5d} {r.n_passed:6d} "
                          f"{_fmt(r.worst('abs_error'))} {_fmt(r.worst('rel_error'))} "
                          f"{_fmt_ratio(r.worst('ratio'))}  {tol}{mark}")
+        if missing:
+            lines.append(f"not provided ({len(missing)}): {', '.join(missing)}")
         failures = [(r, c) for r in self.results for c in r.failed]
         if failures:
             lines += ["", "failed cases:"]
@@ -497,11 +498,10 @@ class Report:
         n_cases = sum(len(r.cases) for r in provided)
         n_pass = sum(r.n_passed for r in provided)
         n_fail_fn = sum(r.status == "fail" for r in provided)
-        missing = sorted({r.function for r in self.results if not r.provided})
         verdict = "FAIL" if self.failed else "PASS"
         lines += ["", f"result: {verdict}: {n_pass} of {n_cases} cases passed; "
                   f"{len({r.function for r in provided})} functions checked, {n_fail_fn} with failures"
-                  + (f"; not provided: {', '.join(missing)}" if missing else "")]
+                  + (f", {len(missing)} not provided" if missing else "")]
         return "\n".join(lines) + "\n"
 
 

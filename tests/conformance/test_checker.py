@@ -100,7 +100,8 @@ def test_cli_exit_codes_and_table(capsys):
     assert main(["check", "conformance.adapters.conventions:printed_sign"]) == 1
     out = capsys.readouterr().out
     assert "region_wise_advantage/printed-sign:" in out and "result: FAIL" in out
-    assert re.search(r"^gae\s+core\s+-\s+-.*not provided", out, re.M)
+    assert re.search(r"^not provided \(30\): cdf_target, cdf_td_error, gae, ", out, re.M)
+    assert "1 functions checked, 1 with failures, 30 not provided" in out
 
 
 def test_json_report(capsys):
