@@ -11,6 +11,9 @@ into ``--out`` (default ``DIR/report``):
   PPO's on the same task and averaged over tasks, with 95% intervals;
 * ``curves.png``: Figure 2, episode cost and return against environment steps, one row per task,
   mean and 95% band over seeds;
+* ``diagnostics.png``, ``diagnostics.csv`` (when there are FPO runs): FPO's feasible share, ``β``,
+  ``λ_out`` (the released variant) and the share of violating steps per epoch, mean and 95% band
+  over seeds, and their last-10% means per task and algorithm;
 * ``README.md``: what each file is, the command that wrote them, and which runs were used.
 
 The rules (also in ``docs/algorithm.md``, "Experiment reports"):
@@ -45,7 +48,7 @@ import re
 import shlex
 import sys
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -71,6 +74,8 @@ LAST_SHARE = 0.1
 LEVEL = 0.95
 _ALGO_ORDER = ("fpo", "ppo", "ppo_lag")
 _SEED = re.compile(r"^(?P<label>.+)-seed(?P<seed>\d+)$")
+#: FPO's per-epoch diagnostics of progress.csv that the report draws (train.CSV_FIELDS).
+DIAGNOSTICS = ("feasible_share", "beta", "lam_out", "violating_share")
 
 
 class ReportError(ValueError):
@@ -92,6 +97,8 @@ class Run:
     episodes: np.ndarray
     ep_cost: np.ndarray
     ep_return: np.ndarray
+    diagnostics: dict = field(default_factory=dict, compare=False)
+    """FPO's per-epoch :data:`DIAGNOSTICS` columns (NaN where a run does not log one)."""
 
     @property
     def complete(self) -> bool:
@@ -192,7 +199,8 @@ def load_run(path: Path) -> Run:
     return Run(path=path, env=run["env"], label=label, algo=run["algo"], seed=int(run["seed"]),
                planned_epochs=math.ceil(run["total_steps"] / run["steps_per_epoch"]),
                env_steps=_column(rows, "env_steps"), episodes=_column(rows, "episodes"),
-               ep_cost=_column(rows, "ep_cost"), ep_return=_column(rows, "ep_return"))
+               ep_cost=_column(rows, "ep_cost"), ep_return=_column(rows, "ep_return"),
+               diagnostics={name: _column(rows, name) for name in DIAGNOSTICS})
 
 
 def load_runs(root: Path) -> list[Run]:
@@ -391,6 +399,67 @@ def plot_curves(runs: Sequence[Run], path: Path) -> None:
     plt.close(fig)
 
 
+def _last_mean(values: np.ndarray) -> float:
+    """Mean of the finite values among the last ``max(1, ceil(0.1 n))`` of ``n`` epochs."""
+    tail = values[-max(1, math.ceil(LAST_SHARE * len(values))):]
+    tail = tail[np.isfinite(tail)]
+    return float(tail.mean()) if tail.size else float("nan")
+
+
+def diagnostics_csv(runs: Sequence[Run]) -> str:
+    """Per task and FPO algorithm column: the last-10% mean of each diagnostic, mean ± 95% over seeds."""
+    lines = ["env,label,seeds," + ",".join(f"{d},{d}_ci95" for d in DIAGNOSTICS)]
+    for env in _task_order(r.env for r in runs):
+        for label in _label_order(r.label for r in runs):
+            group = [r for r in runs if r.env == env and r.label == label and r.algo == "fpo"]
+            if not group:
+                continue
+            cols = []
+            for name in DIAGNOSTICS:
+                vals = [v for v in (_last_mean(r.diagnostics[name]) for r in group) if math.isfinite(v)]
+                m, h = mean_ci(vals) if vals else (float("nan"), float("nan"))
+                cols += [f"{m:.6g}", f"{h:.6g}"]
+            lines.append(f"{env},{label},{len(group)}," + ",".join(cols))
+    return "\n".join(lines) + "\n"
+
+
+def plot_diagnostics(runs: Sequence[Run], path: Path) -> None:
+    """FPO's diagnostics per epoch: one row per task, one column per :data:`DIAGNOSTICS` entry."""
+    plt = _pyplot()
+    fpo = [r for r in runs if r.algo == "fpo" and len(r.env_steps)]
+    envs = _task_order(r.env for r in fpo)
+    labels = _label_order(r.label for r in fpo)
+    fig, axes = plt.subplots(len(envs), len(DIAGNOSTICS), figsize=(15, 2.7 * len(envs)), squeeze=False)
+    for row, env in enumerate(envs):
+        for i, label in enumerate(labels):
+            group = [r for r in fpo if r.env == env and r.label == label]
+            if not group:
+                continue
+            n = min(len(r.env_steps) for r in group)
+            for col, name in enumerate(DIAGNOSTICS):
+                data = np.array([r.diagnostics[name][:n] for r in group])
+                if not np.isfinite(data).any():
+                    continue
+                mean, half = np.full(n, np.nan), np.full(n, np.nan)
+                for t in range(n):
+                    vals = data[:, t][np.isfinite(data[:, t])]
+                    if vals.size:
+                        mean[t], half[t] = mean_ci(vals)
+                ax = axes[row, col]
+                steps = group[0].env_steps[:n]
+                ax.plot(steps, mean, color=f"C{i}", lw=1.2, label=f"{label} (n={len(group)})")
+                ax.fill_between(steps, mean - np.nan_to_num(half), mean + np.nan_to_num(half),
+                                color=f"C{i}", alpha=0.2, lw=0)
+        for col, name in enumerate(DIAGNOSTICS):
+            axes[row, col].set_title(f"{env}: {name}", fontsize=9)
+            axes[row, col].set_xlabel("environment steps")
+        axes[row, 0].legend(fontsize=7)
+    fig.suptitle("FPO diagnostics: mean and 95% band over seeds (no smoothing)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 # ---- the command --------------------------------------------------------------------------------
 def _readme(root: Path, command: str, used: Sequence[Run], skipped: Sequence[tuple[Run, str]],
             left_out: dict, cells: Sequence[Cell]) -> str:
@@ -405,7 +474,9 @@ def _readme(root: Path, command: str, used: Sequence[Run], skipped: Sequence[tup
         "| `normalised.png`, `normalised.csv` | Figure 1: each algorithm's seed-mean cost and return divided "
         f"by {BASELINE.upper()}'s on the same task, averaged over tasks, 95% interval over tasks |",
         "| `curves.png` | Figure 2: episode cost and return per epoch against environment steps, mean and "
-        "95% band over seeds, one row per task |", "",
+        "95% band over seeds, one row per task |",
+        "| `diagnostics.png`, `diagnostics.csv` | FPO only: feasible share, beta, lam_out (released variant) "
+        "and share of violating steps per epoch (mean, 95% band over seeds), and their last-10% means |", "",
         "Rules: `n` epochs in a run's `progress.csv`, the last `k = max(1, ceil(0.1 n))` of them, the mean "
         "over those with at least one finished episode of the per-epoch mean episode cost and return "
         "(see `docs/algorithm.md`, \"Experiment reports\").", "",
@@ -444,6 +515,9 @@ def write_report(root: Path, out: Path, include_incomplete: bool = False, comman
     (out / "normalised.csv").write_text(normalised_csv(points), encoding="utf-8")
     plot_normalised(points, out / "normalised.png")
     plot_curves(used, out / "curves.png")
+    if any(r.algo == "fpo" for r in used):
+        (out / "diagnostics.csv").write_text(diagnostics_csv(used), encoding="utf-8")
+        plot_diagnostics(used, out / "diagnostics.png")
     command = command or shlex.join(["python", "-m", "fpo_ref.deep.report", str(root), "--out", str(out)])
     (out / "README.md").write_text(_readme(root, command, used, skipped, left_out, cells), encoding="utf-8")
     return {"cells": cells, "points": points, "left_out": left_out, "used": used, "skipped": skipped}

@@ -205,3 +205,47 @@ def test_paper_table2_file_parses_and_has_every_task_and_algorithm():
     cpo_ant = next(c for c in cells if c.task == "AntVelocity" and c.algorithm == "CPO")
     assert (cpo_ant.return_mean, cpo_ant.return_spread) == (-460.19, 740.62)
     assert paper_value("SafetyCarButton1-v0", "fpo").cost_mean == 7.54
+
+
+def test_fpo_diagnostics_last_tenth_and_figure(tmp_path):
+    """diagnostics.csv: per FPO column the last-10% mean of each diagnostic (NaN epochs skipped),
+    mean and Student t half-width over seeds; baselines get no row."""
+    rng = np.random.default_rng(3)
+    values = {}
+    for algo, label in (("fpo", "fpo"), ("fpo", "fpo-released"), ("ppo", "ppo")):
+        for seed in (0, 1):
+            run_dir = _write_run(tmp_path, HOP, label, algo, seed, rng.uniform(0, 1, EPOCHS),
+                                 rng.uniform(0, 1, EPOCHS), np.ones(EPOCHS))
+            diag = {d: rng.uniform(0, 1, EPOCHS) for d in report.DIAGNOSTICS}
+            if label == "fpo":
+                diag["lam_out"][:] = np.nan  # the paper variant has no lam_out
+            diag["beta"][-1] = np.nan  # a NaN epoch inside the last 10% is skipped
+            with open(run_dir / "progress.csv", newline="") as fh:
+                rows = list(csv.DictReader(fh))
+            for t, row in enumerate(rows):
+                row.update({d: repr(float(diag[d][t])) for d in report.DIAGNOSTICS})
+            with open(run_dir / "progress.csv", "w", newline="") as fh:
+                w = csv.DictWriter(fh, fieldnames=CSV_FIELDS)
+                w.writeheader()
+                w.writerows(rows)
+            values[(label, seed)] = diag
+    report.write_report(tmp_path, tmp_path / "out")
+    with open(tmp_path / "out" / "diagnostics.csv", newline="") as fh:
+        got = {r["label"]: r for r in csv.DictReader(fh)}
+    assert set(got) == {"fpo", "fpo-released"}
+    for label in ("fpo", "fpo-released"):
+        for name in report.DIAGNOSTICS:
+            per_seed = []
+            for seed in (0, 1):
+                tail = values[(label, seed)][name][-LAST:]
+                tail = tail[np.isfinite(tail)]
+                if tail.size:
+                    per_seed.append(tail.mean())
+            if not per_seed:
+                assert got[label][name] == "nan"
+                continue
+            mean = np.mean(per_seed)
+            half = T975[1] * np.std(per_seed, ddof=1) / math.sqrt(2)
+            assert float(got[label][name]) == pytest.approx(mean, rel=1e-5)
+            assert float(got[label][f"{name}_ci95"]) == pytest.approx(half, rel=1e-5)
+    assert (tmp_path / "out" / "diagnostics.png").read_bytes()[:8] == PNG_MAGIC
