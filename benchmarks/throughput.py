@@ -12,6 +12,8 @@ Target: training at least 60% of the raw rate.
 ``--compare`` runs the measurement in fresh subprocesses, alternating the update as it was before
 the fast kernel (``--tanh-impl torch`` and glibc's default allocator, ``FPO_REF_TUNE_ALLOCATOR=0``)
 with the current default, ``--rounds`` times each, and prints every result and the best of each.
+It switches the KL early stop off (``--target-kl 1e9``) so that both settings run all 40 passes of
+Table 1's update in every epoch: with the early stop the number of passes depends on the run.
 """
 
 from __future__ import annotations
@@ -55,6 +57,9 @@ def main() -> None:
     p.add_argument("--update-iters", type=int, default=None, help="override Table 1 / OmniSafe's 40 passes")
     p.add_argument("--torch-threads", type=int, default=1)
     p.add_argument("--tanh-impl", default="auto", help="the networks' tanh: auto, fast or torch")
+    p.add_argument("--target-kl", type=float, default=None,
+                   help="override Table 1's 0.02 (e.g. 1e9: no early stop, every epoch runs all passes, "
+                        "which makes two settings comparable; --compare uses 1e9)")
     p.add_argument("--compare", action="store_true", help="before/after the fast update, in subprocesses")
     p.add_argument("--rounds", type=int, default=2, help="with --compare: runs of each setting")
     args = p.parse_args()
@@ -69,6 +74,8 @@ def main() -> None:
             base.run, total_steps=args.epochs * base.run.steps_per_epoch))
         if args.update_iters is not None:
             cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, update_iters=args.update_iters))
+        if args.target_kl is not None:
+            cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, target_kl=args.target_kl))
         steps = cfg.run.total_steps
         raw = raw_rate(args.env, cfg.run.num_envs, steps)
         t0 = time.perf_counter()
@@ -79,7 +86,9 @@ def main() -> None:
         import csv
 
         with open(f"{tmp}/progress.csv", newline="") as fh:
-            steady = float(np.mean([float(r["sps"]) for r in csv.DictReader(fh)]))
+            rows = list(csv.DictReader(fh))
+        steady = float(np.mean([float(r["sps"]) for r in rows]))
+        passes = float(np.mean([float(r["update_iters"]) for r in rows]))
     print(f"machine: {platform.machine()}, torch {torch.__version__}, numpy {np.__version__}, "
           f"{args.torch_threads} torch thread(s), tanh {cfg.ppo.tanh_impl}, "
           f"allocator tuned: {tune_allocator()}")
@@ -91,6 +100,9 @@ def main() -> None:
           f"{steady:8.0f} steps/s per epoch")
     print(f"ratio                   : {trained / raw:8.1%} including start-up, {steady / raw:.1%} per epoch "
           f"(target >= 60%)")
+    # The KL early stop makes the number of update passes depend on the run: compare rates only
+    # at equal passes (or use benchmarks/update_cost.py, which times a fixed minibatch step).
+    print(f"update passes per epoch : {passes:.1f} of {cfg.ppo.update_iters}")
 
 
 def _compare(args: argparse.Namespace) -> None:
@@ -99,7 +111,8 @@ def _compare(args: argparse.Namespace) -> None:
         "after (fast tanh, tuned allocator)": (["--tanh-impl", "auto"], {}),
     }
     passthrough = ["--env", args.env, "--algo", args.algo, "--epochs", str(args.epochs),
-                   "--torch-threads", str(args.torch_threads)]
+                   "--torch-threads", str(args.torch_threads),
+                   "--target-kl", str(args.target_kl if args.target_kl is not None else 1e9)]
     if args.update_iters is not None:
         passthrough += ["--update-iters", str(args.update_iters)]
     best: dict[str, tuple[float, float]] = {}
