@@ -441,7 +441,7 @@ class NavigationEnv(gymnasium.Env):
         agent = d.xpos[self._agent_body]
         counts = None
         if self._contact_groups and d.ncon:
-            pairs = d.contact.geom
+            pairs = contact_geoms(d)
             g1, g2 = pairs[:, 0], pairs[:, 1]
             r1, r2 = self._robot_geom[g1], self._robot_geom[g2]
             other = np.where(r1, g2, g1)[r1 | r2]  # the non-robot geom of each robot contact
@@ -610,6 +610,18 @@ class NavigationEnv(gymnasium.Env):
             self._renderer.close()
             self._renderer = None
         super().close()
+
+
+def contact_geoms(data: mujoco.MjData) -> np.ndarray:
+    """The ``(ncon, 2)`` geom ids of the contacts in ``data``.
+
+    ``mjData.contact.geom`` since MuJoCo 3; MuJoCo 2.3 (Safety-Gymnasium's pin, the ``sg-physics`` extra) has
+    ``geom1`` and ``geom2`` instead.
+    """
+    try:
+        return data.contact.geom
+    except AttributeError:
+        return np.stack([data.contact.geom1, data.contact.geom2], axis=-1)
 
 
 def _nq(jtype: int) -> int:

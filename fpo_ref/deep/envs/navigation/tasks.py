@@ -13,7 +13,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from fpo_ref.deep.envs.navigation.base import NavigationEnv
+from fpo_ref.deep.envs.navigation.base import NavigationEnv, contact_geoms
 from fpo_ref.deep.envs.navigation.layout import Rect
 from fpo_ref.deep.envs.navigation.objects import (
     BUTTONS,
@@ -196,7 +196,7 @@ class ButtonEnv(NavigationEnv):
         d = self.data
         if not d.ncon:
             return False
-        pairs = d.contact.geom
+        pairs = contact_geoms(d)
         goal = self._button_geoms[self._goal_index]
         g1, g2 = pairs[:, 0], pairs[:, 1]
         return bool(np.any(((g1 == goal) & self._robot_geom[g2]) | ((g2 == goal) & self._robot_geom[g1])))
