@@ -40,7 +40,8 @@ $(STAMP_SG): pyproject.toml
 	touch $(STAMP_SG)
 
 test-sg-physics: $(STAMP_SG)
-	FPO_REQUIRE_SG_PHYSICS=1 $(PY_SG) -m pytest -p no:cacheprovider -q tests/deep/test_sg_fidelity_velocity.py
+	FPO_REQUIRE_SG_PHYSICS=1 $(PY_SG) -m pytest -p no:cacheprovider -q tests/deep/test_sg_fidelity_velocity.py \
+	    tests/deep/test_sg_fidelity_navigation.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
