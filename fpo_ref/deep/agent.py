@@ -20,6 +20,12 @@ violating steps (``--recovery-critic``), the mixed advantage standardised over t
 (``--standardize-mixed``), ``β`` by Adam on the release's objective (``--beta-optimizer adam
 --beta-objective released``) and ``gamma_c`` 0.97.
 
+PPO and PPO-Lag run with OmniSafe 0.5.0's conventions by default (``--baseline-conventions
+omnisafe``; docs/algorithm.md, "Baseline conventions"): the cost GAE discounted with the reward's
+``γ``, the cost advantage only centred, ``J_c`` over the last 50 episodes, the entropy averaged
+over action dimensions, torch's default biases, OmniSafe's observation normaliser and initial log
+std 0. ``--baseline-conventions ours`` runs them with FPO's machinery unchanged.
+
 Every formula is a call into :mod:`fpo_ref.core`; the advantages are computed in float64 numpy.
 """
 
@@ -31,7 +37,7 @@ from torch import nn
 
 from fpo_ref import core
 from fpo_ref.deep import fast_tanh
-from fpo_ref.deep.config import Config, apply_variant
+from fpo_ref.deep.config import Config, apply_conventions, apply_variant
 from fpo_ref.deep.networks import Critic, GaussianActor, RunningNorm
 from fpo_ref.deep.rollout import Rollout
 
@@ -51,6 +57,31 @@ class Advantages:
 
 def _standardise(x: np.ndarray) -> np.ndarray:
     return (x - x.mean()) / (x.std() + 1e-8)
+
+
+def _centre(x: np.ndarray) -> np.ndarray:
+    """The cost advantage as OmniSafe normalises it: mean subtracted, not divided by the std."""
+    return x - x.mean()
+
+
+#: OmniSafe's observation normaliser (``omnisafe/common/normalizer.py`` lines 104-107, 137-139 and
+#: ``envs/wrapper.py`` line 202): the unbiased std floored at this value, outputs clipped to +-5.
+OMNISAFE_OBS_STD_FLOOR = 1e-2
+OMNISAFE_OBS_CLIP = 5.0
+
+
+def omnisafe_normalise(x: torch.Tensor, mean: torch.Tensor, var: torch.Tensor,
+                       count: torch.Tensor) -> torch.Tensor:
+    """``clip((x - mean) / max(sqrt(var n / (n - 1)), 0.01), -5, 5)`` as float32; ``x`` when ``n <= 1``.
+
+    ``mean``/``var`` are the running mean and population variance of ``n = count`` observations
+    (``RunningNorm``'s buffers); ``var n / (n - 1)`` is OmniSafe's ``sumsq / (count - 1)``.
+    """
+    n = float(count)
+    if n <= 1:
+        return x.to(torch.float32)
+    std = torch.sqrt(var * (n / (n - 1))).clamp(min=OMNISAFE_OBS_STD_FLOOR)
+    return ((x.to(torch.float64) - mean) / std).clamp(-OMNISAFE_OBS_CLIP, OMNISAFE_OBS_CLIP).to(torch.float32)
 
 
 def released_stored_values(x: np.ndarray, x_next: np.ndarray, c: np.ndarray, terminated: np.ndarray,
@@ -115,7 +146,8 @@ class Agent(nn.Module):
 
     def __init__(self, obs_dim: int, act_dim: int, cfg: Config, generator: torch.Generator):
         super().__init__()
-        cfg = apply_variant(cfg)  # an unresolved config (e.g. a test's) gets the variant's switches
+        # An unresolved config (e.g. a test's) gets the variant's and the conventions' switches.
+        cfg = apply_conventions(apply_variant(cfg))
         self.cfg = cfg
         ppo = cfg.ppo
         self.algo = cfg.run.algo
@@ -147,6 +179,16 @@ class Agent(nn.Module):
             self.rc = Critic(obs_dim, ppo.hidden_sizes, generator, tanh_impl=tanh)
             self.opt_rc = torch.optim.Adam(self.rc.parameters(), lr=ppo.critic_lr)
         self.critic_names = ("v", "f") if self.rc is None else ("v", "f", "rc")
+        base = cfg.baseline
+        if base.bias_init == "uniform":  # torch's default nn.Linear biases (OmniSafe), drawn last
+            for net in (self.actor.mean, self.v.net, self.f.net):
+                for layer in net:
+                    if isinstance(layer, nn.Linear):
+                        bound = 1.0 / float(np.sqrt(layer.in_features))
+                        with torch.no_grad():
+                            layer.bias.uniform_(-bound, bound, generator=generator)
+        #: Costs of the last ``lagrange_cost_window`` finished episodes (PPO-Lag's J_c, OmniSafe).
+        self.cost_window: list[float] = []
 
     # ---- acting ---------------------------------------------------------------------------
     def observe(self, raw: np.ndarray, update: bool = True) -> torch.Tensor:
@@ -155,6 +197,8 @@ class Agent(nn.Module):
             return x.to(torch.float32)
         if update:
             self.norm.update(x)
+        if self.cfg.baseline.obs_norm == "omnisafe":
+            return omnisafe_normalise(x, self.norm.mean, self.norm.var, self.norm.count)
         return self.norm(x)
 
     def act(self, obs: torch.Tensor, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
@@ -195,8 +239,8 @@ class Agent(nn.Module):
             adv_f = core.cdf_gae(c, ro.f, ro.f_next, ro.terminated, ro.truncated, ppo.cost_gamma,
                                  ppo.lam_c)
         else:  # the discounted cost value: PPO-Lag's cost critic and FPO's CVF ablation
-            adv_f = core.gae(ro.cost, ro.f, ro.f_next, ro.terminated, ro.truncated, ppo.cost_gamma,
-                             ppo.lam_c)
+            gamma_c = ppo.gamma if self.cfg.baseline.cost_gae_gamma == "reward" else ppo.cost_gamma
+            adv_f = core.gae(ro.cost, ro.f, ro.f_next, ro.terminated, ro.truncated, gamma_c, ppo.lam_c)
         if self.rc is not None:  # the recovery critic: the CDF of 1 - c with the release's values
             rc, rc_next, term, trunc = released_stored_values(ro.rc, ro.rc_next, c, ro.terminated,
                                                               ro.truncated, ppo.cost_gamma, "recovery")
@@ -206,7 +250,10 @@ class Agent(nn.Module):
                 {"adv_r": adv_r, "adv_f": adv_f, "v": ro.v, "f": f, "c": c, **arrays}.items()}
         norm = _standardise if ppo.adv_normalize else (lambda x: x)
         flat["adv_r_n"] = norm(flat["adv_r"])
-        flat["adv_f_n"] = norm(flat["adv_f"])
+        if ppo.adv_normalize and self.cfg.baseline.cost_adv_norm == "center":
+            flat["adv_f_n"] = _centre(flat["adv_f"])
+        else:
+            flat["adv_f_n"] = norm(flat["adv_f"])
         flat["violating"] = flat.pop("c") > 0
         if fpo.feasible_mask == "target":  # Eq. (16)'s target, clipped as the F_phi regression clips it
             flat["f_mask"] = core.feasibility_target(flat["f"], flat["adv_f"], clip=self.clip_f_target)
@@ -272,9 +319,24 @@ class Agent(nn.Module):
         self.beta = float(self._beta_t.detach())
 
     # ---- the multiplier (PPO-Lag) ---------------------------------------------------------
-    def update_multiplier(self, mean_episode_cost: float) -> None:
-        """One Adam step on ``-λ (J_c - limit)``, then ``λ >= 0`` (OmniSafe's Lagrange object)."""
-        if self.algo != "ppo_lag" or not np.isfinite(mean_episode_cost):
+    def multiplier_cost(self, mean_episode_cost: float, episode_costs: list[float] | None = None) -> float:
+        """``J_c`` of the multiplier step: the epoch's mean episode cost, or with
+        ``--lagrange-cost-window N > 0`` the mean over the last ``N`` finished episodes, across
+        epochs (OmniSafe's 50-episode logger window); ``episode_costs`` are this epoch's, in order."""
+        window = self.cfg.baseline.lagrange_cost_window
+        if self.algo != "ppo_lag" or not window or episode_costs is None:
+            return mean_episode_cost
+        self.cost_window = [*self.cost_window, *map(float, episode_costs)][-window:]
+        return float(np.mean(self.cost_window)) if self.cost_window else float("nan")
+
+    def update_multiplier(self, mean_episode_cost: float, episode_costs: list[float] | None = None) -> None:
+        """One Adam step on ``-λ (J_c - limit)``, then ``λ >= 0`` (OmniSafe's Lagrange object).
+
+        ``J_c`` is :meth:`multiplier_cost` of the arguments."""
+        if self.algo != "ppo_lag":
+            return
+        mean_episode_cost = self.multiplier_cost(mean_episode_cost, episode_costs)
+        if not np.isfinite(mean_episode_cost):
             return
         self.opt_multiplier.zero_grad()
         loss = -self.multiplier * (mean_episode_cost - self.cfg.lagrange.cost_limit)
@@ -328,7 +390,9 @@ class Agent(nn.Module):
                 ratio = torch.exp(dist.log_prob(act[ti]).sum(-1) - logp_old[ti])
                 adv_bar = torch.as_tensor(self.policy_advantage(a, idx), dtype=torch.float32)
                 entropy = dist.entropy().sum(-1).mean()
-                loss_pi = core.clipped_policy_loss(ratio, adv_bar, ppo.clip) - ppo.entropy_coef * entropy
+                # The bonus: the entropy summed over action dimensions (ours) or averaged (OmniSafe).
+                bonus = entropy if self.cfg.baseline.entropy_reduce == "sum" else dist.entropy().mean()
+                loss_pi = core.clipped_policy_loss(ratio, adv_bar, ppo.clip) - ppo.entropy_coef * bonus
                 if not torch.isfinite(loss_pi):
                     raise TrainingDiverged(f"policy loss is {float(loss_pi.detach())}")
                 self.opt_actor.zero_grad()

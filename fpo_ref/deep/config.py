@@ -19,15 +19,19 @@ from typing import Any, get_type_hints
 
 __all__ = [
     "ALGOS",
+    "BASELINE_CONVENTIONS",
+    "BASELINE_SWITCHES",
     "VARIANTS",
     "VARIANT_COST_GAMMA",
     "VARIANT_SWITCHES",
+    "BaselineConfig",
     "Config",
     "ConfigError",
     "FPOConfig",
     "LagrangeConfig",
     "PPOConfig",
     "RunConfig",
+    "apply_conventions",
     "apply_variant",
     "build_parser",
     "config_from_args",
@@ -52,6 +56,21 @@ VARIANT_SWITCHES: dict[str, tuple[Any, Any]] = {
     "beta_objective": ("eq14", "released"),
 }
 VARIANT_COST_GAMMA = (0.95, 0.97)
+
+BASELINE_CONVENTIONS = ("omnisafe", "ours")
+
+#: The switches that ``--baseline-conventions`` presets (PPO and PPO-Lagrangian only): value under
+#: ``omnisafe`` (OmniSafe 0.5.0's update loop, docs/algorithm.md "Baseline conventions") and under
+#: ``ours``. FPO always takes the ``ours`` values. ``init_log_std`` (a PPO field) is preset too.
+BASELINE_SWITCHES: dict[str, tuple[Any, Any]] = {
+    "cost_gae_gamma": ("reward", "cost"),
+    "cost_adv_norm": ("center", "standardize"),
+    "lagrange_cost_window": (50, 0),
+    "entropy_reduce": ("mean", "sum"),
+    "bias_init": ("uniform", "zeros"),
+    "obs_norm": ("omnisafe", "ours"),
+}
+BASELINE_INIT_LOG_STD = (0.0, -0.5)
 
 
 class ConfigError(ValueError):
@@ -102,9 +121,10 @@ class PPOConfig:
     target_kl: float = _f(0.02, "stop the update when the mean KL exceeds this (Table 1: 0.02)")
     max_grad_norm: float = _f(40.0, "gradient-norm clip (Table 1: 40)")
     clip: float = _f(0.2, "PPO ratio clip xi (Table 1: 0.2)")
-    init_log_std: float = _f(-0.5, "initial log standard deviation of the Gaussian actor "
-                             "(not in the paper; a state-independent learned log std as OmniSafe's "
-                             "gaussian_learning actor)")
+    init_log_std: float | None = _f(None, "initial log standard deviation of the Gaussian actor "
+                                    "(not in the paper; a state-independent learned log std as OmniSafe's "
+                                    "gaussian_learning actor; default -0.5, and 0 for the baselines "
+                                    "with --baseline-conventions omnisafe, OmniSafe's value)")
     obs_normalize: bool = _f(True, "normalise observations with running statistics (OmniSafe: True)")
     tanh_impl: str = _f("auto", "implementation of the hidden layers' tanh: fast (a compiled float32 "
                          "kernel, within 1e-6 of torch.tanh; fpo_ref/deep/fast_tanh.py), torch (torch.tanh) "
@@ -168,14 +188,40 @@ class FPOConfig:
 
 
 @dataclass(frozen=True)
+class BaselineConfig:
+    """How PPO and PPO-Lagrangian run: OmniSafe 0.5.0's conventions or ours (docs/algorithm.md)."""
+
+    baseline_conventions: str | None = _f(None, "conventions of --algo ppo and ppo_lag: omnisafe (OmniSafe "
+                                          "0.5.0's update loop, whose PPO and PPOLag the paper ran; the "
+                                          "default) or ours; a preset of the switches below that are not "
+                                          "given, and of --init-log-std. FPO always runs with ours")
+    cost_gae_gamma: str | None = _f(None, "discount of PPO-Lag's cost GAE and cost-critic target: cost "
+                                    "(--cost-gamma; ours) or reward (--gamma, as OmniSafe's buffer)")
+    cost_adv_norm: str | None = _f(None, "with --adv-normalize, the cost advantage is standardised "
+                                   "(standardize; ours) or only centred, mean subtracted (center; OmniSafe)")
+    lagrange_cost_window: int | None = _f(None, "J_c of the multiplier step: the mean cost of the episodes "
+                                          "finished in the epoch (0; ours) or of the last N finished "
+                                          "episodes, across epochs (N; OmniSafe: 50)")
+    entropy_reduce: str | None = _f(None, "entropy bonus: the Gaussian's entropy summed over action "
+                                    "dimensions (sum; ours) or averaged over them (mean; OmniSafe)")
+    bias_init: str | None = _f(None, "initial biases of every Linear layer: zeros (ours) or torch's "
+                               "default U(-1/sqrt(fan_in), 1/sqrt(fan_in)) (uniform; OmniSafe)")
+    obs_norm: str | None = _f(None, "observation normaliser: population std with 1e-8 inside the root, "
+                              "clip +-10 (ours) or the unbiased std floored at 0.01, clip +-5, raw "
+                              "observations while at most one has been seen (omnisafe)")
+
+
+@dataclass(frozen=True)
 class Config:
     run: RunConfig = field(default_factory=RunConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     lagrange: LagrangeConfig = field(default_factory=LagrangeConfig)
     fpo: FPOConfig = field(default_factory=FPOConfig)
+    baseline: BaselineConfig = field(default_factory=BaselineConfig)
 
 
-_GROUPS = {"run": RunConfig, "ppo": PPOConfig, "lagrange": LagrangeConfig, "fpo": FPOConfig}
+_GROUPS = {"run": RunConfig, "ppo": PPOConfig, "lagrange": LagrangeConfig, "fpo": FPOConfig,
+           "baseline": BaselineConfig}
 
 
 def _flag(name: str) -> str:
@@ -225,6 +271,9 @@ def build_parser(prog: str = "python -m fpo_ref.deep.train") -> argparse.Argumen
 #: Values that options added after a run was written take when its ``config.json`` lacks them: the
 #: behaviour of the code that wrote it (``tanh_impl``: runs before the fast kernel used torch.tanh).
 _LEGACY: dict[str, dict[str, Any]] = {"ppo": {"tanh_impl": "torch"}}
+#: Runs written before ``--baseline-conventions`` ran every algorithm with our conventions.
+_LEGACY["baseline"] = {"baseline_conventions": "ours",
+                       **{name: values[1] for name, values in BASELINE_SWITCHES.items()}}
 
 
 def config_from_dict(data: dict[str, dict[str, Any]], saved: bool = False) -> Config:
@@ -295,8 +344,55 @@ def apply_variant(cfg: Config) -> Config:
     return dataclasses.replace(cfg, ppo=ppo, fpo=fpo)
 
 
+def apply_conventions(cfg: Config) -> Config:
+    """Fill every switch of :data:`BASELINE_SWITCHES` and ``init_log_std`` that is ``None``.
+
+    PPO and PPO-Lag take the ``--baseline-conventions`` preset (default ``omnisafe``); FPO takes
+    ``ours``. :func:`resolve` calls this (and validates); it is also safe on a resolved config.
+    """
+    base = cfg.baseline
+    conventions = base.baseline_conventions
+    if conventions is None:
+        conventions = "ours" if cfg.run.algo == "fpo" else "omnisafe"
+    if conventions not in BASELINE_CONVENTIONS:
+        raise ConfigError(f"--baseline-conventions must be one of {', '.join(BASELINE_CONVENTIONS)}, "
+                          f"got {conventions!r}")
+    which = BASELINE_CONVENTIONS.index(conventions)
+    base = dataclasses.replace(base, baseline_conventions=conventions,
+                               **{name: values[which] for name, values in BASELINE_SWITCHES.items()
+                                  if getattr(base, name) is None})
+    ppo = cfg.ppo
+    if ppo.init_log_std is None:
+        ppo = dataclasses.replace(ppo, init_log_std=BASELINE_INIT_LOG_STD[which])
+    return dataclasses.replace(cfg, ppo=ppo, baseline=base)
+
+
+def _check_conventions(cfg: Config) -> None:
+    """Validate the filled ``baseline`` group: values, and FPO only with ``ours``."""
+    base = cfg.baseline
+    choices = {"cost_gae_gamma": ("cost", "reward"), "cost_adv_norm": ("standardize", "center"),
+               "entropy_reduce": ("sum", "mean"), "bias_init": ("zeros", "uniform"),
+               "obs_norm": ("ours", "omnisafe")}
+    for name, allowed in choices.items():
+        if getattr(base, name) not in allowed:
+            raise ConfigError(f"--{name.replace('_', '-')} must be {' or '.join(allowed)}, "
+                              f"got {getattr(base, name)!r}")
+    window = base.lagrange_cost_window
+    if not isinstance(window, int) or isinstance(window, bool) or window < 0:
+        raise ConfigError(f"--lagrange-cost-window must be a non-negative integer, got {window!r}")
+    if cfg.run.algo == "fpo":
+        ours = {name: values[1] for name, values in BASELINE_SWITCHES.items()}
+        departed = {name: getattr(base, name) for name in ours if getattr(base, name) != ours[name]}
+        if base.baseline_conventions != "ours" or departed:
+            raise ConfigError("--baseline-conventions and its switches apply to --algo ppo and ppo_lag "
+                              f"only; FPO runs with ours (got {base.baseline_conventions!r}"
+                              + (f", {departed}" if departed else "") + ")")
+
+
 def resolve(cfg: Config) -> Config:
     """Fill the task-dependent defaults and validate every field (ConfigError names the field)."""
+    cfg = apply_conventions(cfg)
+    _check_conventions(cfg)
     run, ppo, lag, fpo = cfg.run, cfg.ppo, cfg.lagrange, cfg.fpo
     from fpo_ref.deep.envs import known_env_ids  # local: keeps config importable without MuJoCo
 
@@ -379,4 +475,4 @@ def resolve(cfg: Config) -> Config:
                 if getattr(fpo, name) != values[0]}
     if fpo.feasibility == "cvf" and set(released) - {"clip_f_target", "beta_optimizer", "feasible_mask"}:
         raise ConfigError(f"--feasibility cvf takes the paper's switches; got {released}")
-    return Config(run=run, ppo=ppo, lagrange=lag, fpo=fpo)
+    return Config(run=run, ppo=ppo, lagrange=lag, fpo=fpo, baseline=cfg.baseline)

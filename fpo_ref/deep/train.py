@@ -104,6 +104,7 @@ def _agent_state(agent: Agent) -> dict:
         "beta": agent.beta,
         "opt_rc": None if agent.rc is None else agent.opt_rc.state_dict(),
         "lam_out": None if agent.lam_out is None else agent.lam_out.state_dict(),
+        "cost_window": list(agent.cost_window),
     }
 
 
@@ -119,6 +120,7 @@ def _load_agent_state(agent: Agent, state: dict) -> None:
         agent.opt_rc.load_state_dict(state["opt_rc"])
     if agent.lam_out is not None:
         agent.lam_out.load_state_dict(state["lam_out"])
+    agent.cost_window = [float(c) for c in state.get("cost_window", [])]  # absent before the window
 
 
 def train(cfg: Config, resume: bool = False, out=sys.stdout) -> Path:
@@ -176,7 +178,7 @@ def train(cfg: Config, resume: bool = False, out=sys.stdout) -> Path:
             env_steps += horizon * run.num_envs
 
             # Multiplier (PPO-Lag), advantages, update.
-            agent.update_multiplier(stats.mean("costs"))
+            agent.update_multiplier(stats.mean("costs"), stats.costs)
             advantages = agent.advantages(rollout)
             metrics = agent.update(rollout, advantages, rng)
 
