@@ -30,7 +30,9 @@ import numpy as np
 
 from fpo_ref.deep.report import curve_band, final_score, load_runs, mean_ci
 
-SIDES = ("omnisafe", "ours")
+SIDES = ("omnisafe", "ours", "ours_conventions")
+SIDE_NAMES = {"omnisafe": "OmniSafe 0.5.0", "ours": "fpo-ref, --baseline-conventions omnisafe",
+              "ours_conventions": "fpo-ref, --baseline-conventions ours"}
 ALGOS = ("ppo_lag", "ppo")
 NAMES = {"ppo_lag": "PPO-Lagrangian", "ppo": "PPO"}
 
@@ -87,10 +89,10 @@ def summarise(groups: dict[tuple[str, str], list]) -> list[dict]:
                          "n": len(runs), "cost": mean_ci(cost), "ret": mean_ci(ret),
                          "cost_seeds": cost, "ret_seeds": ret, "sps_seeds": speeds, "wall_seeds": walls,
                          "sps": float(np.mean(speeds)) if speeds else float("nan")})
-        t_c, p_c = welch(*[scores[s][0] for s in SIDES])
-        t_r, p_r = welch(*[scores[s][1] for s in SIDES])
-        for row in rows[-2:]:
-            row.update(welch_cost=(t_c, p_c), welch_ret=(t_r, p_r))
+        for row in rows[-len(SIDES):]:  # each side against OmniSafe
+            other = row["side"]
+            row.update(welch_cost=welch(scores["omnisafe"][0], scores[other][0]),
+                       welch_ret=welch(scores["omnisafe"][1], scores[other][1]))
     return rows
 
 
@@ -110,17 +112,21 @@ def summary_md(rows: list[dict]) -> str:
               "per-seed cost | per-seed return | env-steps/s per run | wall time per run (s) |\n")
     buf.write("|---|---|---|---:|---:|---|---|---|---|\n")
     for r in rows:
-        side = "OmniSafe 0.5.0" if r["side"] == "omnisafe" else "fpo-ref, --baseline-conventions omnisafe"
+        side = SIDE_NAMES[r["side"]]
         buf.write(f"| {NAMES[r['algo']]} | {side} | {r['seeds'] or '—'} | {_pm(r['cost'], r['n'])} | "
                   f"{_pm(r['ret'], r['n'])} | {_list(r['cost_seeds'])} | {_list(r['ret_seeds'])} | "
                   f"{_list(r['sps_seeds'], 0)} | {_list(r['wall_seeds'], 0)} |\n")
-    buf.write("\nWelch's t test on the seed scores, OmniSafe against ours (t, two-sided p):\n\n")
-    buf.write("| algorithm | cost: t | cost: p | return: t | return: p |\n|---|---:|---:|---:|---:|\n")
-    for r in rows[::2]:
+    buf.write("\nWelch's t test on the seed scores, OmniSafe 0.5.0 against each of our sides "
+              "(t, two-sided p):\n\n")
+    buf.write("| algorithm | against | cost: t | cost: p | return: t | return: p |\n"
+              "|---|---|---:|---:|---:|---:|\n")
+    for r in rows:
+        if r["side"] == "omnisafe":
+            continue
         tc, pc = r["welch_cost"]
         tr, pr = r["welch_ret"]
         cells = [("(needs 2 seeds per side)" if math.isnan(x) else f"{x:.3f}") for x in (tc, pc, tr, pr)]
-        buf.write(f"| {NAMES[r['algo']]} | " + " | ".join(cells) + " |\n")
+        buf.write(f"| {NAMES[r['algo']]} | {SIDE_NAMES[r['side']]} | " + " | ".join(cells) + " |\n")
     return buf.getvalue()
 
 
@@ -146,7 +152,9 @@ def plot(groups: dict[tuple[str, str], list], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(len(ALGOS), 2, figsize=(10, 3.0 * len(ALGOS)), squeeze=False)
-    styles = {"omnisafe": ("C3", "OmniSafe 0.5.0"), "ours": ("C0", "fpo-ref (omnisafe conventions)")}
+    limits: dict[tuple[int, int], list[float]] = {}
+    styles = {"omnisafe": ("C3", "OmniSafe 0.5.0"), "ours": ("C0", "fpo-ref, omnisafe conventions"),
+              "ours_conventions": ("C7", "fpo-ref, our conventions")}
     for row, algo in enumerate(ALGOS):
         for side in SIDES:
             runs = groups[side, algo]
@@ -159,29 +167,59 @@ def plot(groups: dict[tuple[str, str], list], path: Path) -> None:
                 ax.plot(steps, mean, color=color, lw=1.3, label=f"{label} (n={len(runs)})")
                 ax.fill_between(steps, mean - np.nan_to_num(half), mean + np.nan_to_num(half), color=color,
                                 alpha=0.2, lw=0)
+                seeds = np.array([getattr(r, column)[:len(steps)] for r in runs])
+                limits.setdefault((row, col), []).extend([np.nanmin(seeds), np.nanmax(seeds)])
         for col, name in enumerate(("episode cost", "episode return")):
             axes[row, col].set_title(f"SafetyHopperVelocity-v1, {NAMES[algo]}: {name}", fontsize=9)
             axes[row, col].set_xlabel("environment steps")
-        axes[row, 0].legend(fontsize=7)
-    fig.suptitle("Per-epoch mean over the epoch's episodes; mean and 95% band over seeds", fontsize=10)
+        for col in range(2):  # the seeds' range: t bands of 2 seeds (t = 12.7) would flatten the curves
+            if (row, col) in limits:
+                lo, hi = min(limits[row, col]), max(limits[row, col])
+                axes[row, col].set_ylim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
+        if axes[row, 0].lines:
+            axes[row, 0].legend(fontsize=7)
+    fig.suptitle("Per-epoch mean over the epoch's episodes; mean and 95% band over seeds "
+                 "(axes cut at the seeds' range)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
+def loader_check(folder: Path) -> str:
+    """Whether OmniSafe's progress files with and without ``--batched-loader`` agree in every
+    column that is not a timing (``loader_check/``: 2 epochs of PPOLag, seed 0)."""
+    def rows(name: str) -> list[dict[str, str]]:
+        with (folder / name).open(newline="", encoding="utf-8") as fh:
+            return list(csv.DictReader(fh))
+
+    a, b = rows("as_released_progress.csv"), rows("batched_progress.csv")
+    keys = [k for k in a[0] if not k.startswith("Time/")]
+    same = len(a) == len(b) and all(ra[k] == rb[k] for ra, rb in zip(a, b, strict=True) for k in keys)
+    speed = {n: json.loads((folder / f"{n}_wall.json").read_text(encoding="utf-8"))["env_steps_per_s"]
+             for n in ("as_released", "batched")}
+    return (f"loader check: {len(a)} epochs, {len(keys)} non-timing columns "
+            f"{'identical' if same else 'DIFFERENT'}; env-steps/s as released {speed['as_released']:.0f}, "
+            f"batched {speed['batched']:.0f}")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--omnisafe", type=Path, required=True)
-    p.add_argument("--ours", type=Path, default=None)
+    p.add_argument("--ours", type=Path, default=None, help="our runs with --baseline-conventions omnisafe")
+    p.add_argument("--ours-conventions", type=Path, default=None,
+                   help="our runs with --baseline-conventions ours (e.g. results/learning_check_hopper_1M)")
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args(argv)
-    groups = collect({"omnisafe": args.omnisafe, "ours": args.ours})
+    groups = collect({"omnisafe": args.omnisafe, "ours": args.ours,
+                      "ours_conventions": args.ours_conventions})
     rows = summarise(groups)
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "summary.md").write_text(summary_md(rows), encoding="utf-8")
     (args.out / "summary.csv").write_text(summary_csv(rows), encoding="utf-8")
     plot(groups, args.out / "curves.png")
-    print(summary_md(rows))
+    check = args.out / "loader_check"
+    text = summary_md(rows) + (f"\n{loader_check(check)}\n" if check.exists() else "")
+    (args.out / "summary.md").write_text(text, encoding="utf-8")
+    print(text)
     return 0
 
 
