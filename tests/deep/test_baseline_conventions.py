@@ -22,7 +22,6 @@ import pytest
 import torch
 
 from fpo_ref.deep import rollout as rollout_mod
-from fpo_ref.deep import train as train_mod
 from fpo_ref.deep.agent import Advantages, Agent
 from fpo_ref.deep.checkpoint import load_checkpoint
 from fpo_ref.deep.config import (
@@ -39,6 +38,8 @@ from fpo_ref.deep.config import (
 )
 from fpo_ref.deep.rollout import Rollout
 from fpo_ref.deep.train import main
+
+from .test_train import kill_after_epoch_1
 
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "algorithm.md"
 #: float64 loops against float64 scans: only summation-order rounding (a few ulps of values O(10)).
@@ -356,16 +357,7 @@ def test_ppo_lag_with_the_preset_trains_records_its_switches_and_resumes_exactly
                                  "cost_adv_norm": "center", "lagrange_cost_window": 3,
                                  "entropy_reduce": "mean", "bias_init": "uniform", "obs_norm": "omnisafe"}
     assert saved["ppo"]["init_log_std"] == 0.0
-    real_save = train_mod.save_checkpoint
-
-    def save_then_die(run_dir, state):
-        real_save(run_dir, state)
-        if state["epoch"] == 1:
-            raise KeyboardInterrupt
-
-    monkeypatch.setattr(train_mod, "save_checkpoint", save_then_die)
-    assert main([*args, "--run-dir", str(cut)]) == 130
-    monkeypatch.setattr(train_mod, "save_checkpoint", real_save)
+    assert kill_after_epoch_1(monkeypatch, [*args, "--run-dir", str(cut)]) == 130
     assert main(["--resume", str(cut)]) == 0
     assert _rows(cut) == _rows(full)
     multipliers = [float(r["multiplier"]) for r in _rows(full)]

@@ -12,13 +12,12 @@ import pytest
 import torch
 
 from fpo_ref import core
-from fpo_ref.deep import train as train_mod
 from fpo_ref.deep.agent import Agent, released_stored_values
 from fpo_ref.deep.config import VARIANT_SWITCHES, Config, ConfigError, FPOConfig, RunConfig, resolve
 from fpo_ref.deep.envs import known_env_ids
 from fpo_ref.deep.train import main
 
-from .test_train import TINY, _rows, _without_timing
+from .test_train import TINY, _rows, _without_timing, kill_after_epoch_1
 
 #: float64 loops against vectorised float64 code: a few dozen operations per value.
 ATOL = 1e-12
@@ -275,16 +274,7 @@ def test_each_switch_trains_and_resumes_bit_identically(switch, tmp_path, monkey
         flags = [*flags, "--beta-optimizer", "adam"]
     full, cut = tmp_path / "full", tmp_path / "cut"
     assert main([*TINY, *flags, "--run-dir", str(full)]) == 0
-    real_save = train_mod.save_checkpoint
-
-    def save_then_die(run_dir, state):
-        real_save(run_dir, state)
-        if state["epoch"] == 1:
-            raise KeyboardInterrupt
-
-    monkeypatch.setattr(train_mod, "save_checkpoint", save_then_die)
-    assert main([*TINY, *flags, "--run-dir", str(cut)]) == 130
-    monkeypatch.setattr(train_mod, "save_checkpoint", real_save)
+    assert kill_after_epoch_1(monkeypatch, [*TINY, *flags, "--run-dir", str(cut)]) == 130
     assert main(["--resume", str(cut)]) == 0
     assert _without_timing(_rows(cut)) == _without_timing(_rows(full))
     a = torch.load(cut / "checkpoint.pt", weights_only=False)["agent"]

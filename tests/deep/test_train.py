@@ -39,6 +39,22 @@ def _without_timing(rows):
     return [{k: v for k, v in r.items() if k not in TIMING} for r in rows]
 
 
+def kill_after_epoch_1(monkeypatch, argv: list[str]) -> int:
+    """``main(argv)`` killed (KeyboardInterrupt) right after the checkpoint of epoch 1; its exit code."""
+    real_save = train_mod.save_checkpoint
+
+    def save_then_die(run_dir, state):
+        real_save(run_dir, state)
+        if state["epoch"] == 1:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(train_mod, "save_checkpoint", save_then_die)
+    try:
+        return main(argv)
+    finally:
+        monkeypatch.setattr(train_mod, "save_checkpoint", real_save)
+
+
 def test_table1_defaults_are_resolved_per_task():
     hop = resolve(Config())
     assert hop.run.env == "SafetyHopperVelocity-v1" and hop.run.algo == "fpo"
@@ -157,16 +173,8 @@ def test_resume_after_a_kill_on_a_checkpoint_boundary_is_identical(tmp_path, mon
     full, cut = tmp_path / "full", tmp_path / "cut"
     assert main([*TINY, "--run-dir", str(full)]) == 0
 
-    real_save = train_mod.save_checkpoint
-
-    def save_then_die(run_dir, state):
-        real_save(run_dir, state)
-        if state["epoch"] == 1:
-            raise KeyboardInterrupt  # killed right after the checkpoint of epoch 1
-
-    monkeypatch.setattr(train_mod, "save_checkpoint", save_then_die)
-    assert main([*TINY, "--run-dir", str(cut)]) == 130  # interrupted, with a hint to --resume
-    monkeypatch.setattr(train_mod, "save_checkpoint", real_save)
+    # interrupted, with a hint to --resume
+    assert kill_after_epoch_1(monkeypatch, [*TINY, "--run-dir", str(cut)]) == 130
     assert len(_rows(cut)) == 2
     assert main(["--resume", str(cut)]) == 0
     assert _without_timing(_rows(cut)) == _without_timing(_rows(full))
@@ -328,16 +336,7 @@ def test_ablation_switches_train_and_resume(switch, tmp_path, monkeypatch):
     the uninterrupted run (the Adam state of beta is in the checkpoint)."""
     full, cut = tmp_path / "full", tmp_path / "cut"
     assert main([*TINY, *switch, "--run-dir", str(full)]) == 0
-    real_save = train_mod.save_checkpoint
-
-    def save_then_die(run_dir, state):
-        real_save(run_dir, state)
-        if state["epoch"] == 1:
-            raise KeyboardInterrupt
-
-    monkeypatch.setattr(train_mod, "save_checkpoint", save_then_die)
-    assert main([*TINY, *switch, "--run-dir", str(cut)]) == 130
-    monkeypatch.setattr(train_mod, "save_checkpoint", real_save)
+    assert kill_after_epoch_1(monkeypatch, [*TINY, *switch, "--run-dir", str(cut)]) == 130
     assert main(["--resume", str(cut)]) == 0
     assert _without_timing(_rows(cut)) == _without_timing(_rows(full))
     beta = [float(r["beta"]) for r in _rows(full)]
