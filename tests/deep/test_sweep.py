@@ -23,8 +23,10 @@ ENV = "SafetyHopperVelocity-v1"
 TINY = ["--num-envs", "2", "--steps-per-epoch", "200", "--batch-size", "100", "--update-iters", "1",
         "--progress", "false"]
 TOTAL = 600  # 3 epochs
-#: Seconds the Ctrl-C test waits for a run to write its first epoch / for the sweep to exit.
-WAIT_S = 60
+#: Seconds the Ctrl-C test waits for a run to write its first epoch / for the sweep to exit: a bound
+#: on a hang, not a speed check. 60 s were exceeded twice on a 2-core machine at load average 10
+#: (the sweep's children start torch and MuJoCo under that load); 180 s leaves room for that.
+WAIT_S = 180
 
 
 @pytest.fixture(autouse=True)
