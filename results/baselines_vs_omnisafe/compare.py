@@ -37,22 +37,17 @@ ALGOS = ("ppo_lag", "ppo")
 NAMES = {"ppo_lag": "PPO-Lagrangian", "ppo": "PPO"}
 
 
-def _speed(run) -> float:
+def _timing(run) -> tuple[float, float]:
+    """``(env-steps/s, wall seconds)`` of a run: OmniSafe's ``wall.json``, else ours from progress.csv."""
     wall = run.path / "wall.json"
     if wall.exists():
-        return float(json.loads(wall.read_text(encoding="utf-8"))["env_steps_per_s"])
+        data = json.loads(wall.read_text(encoding="utf-8"))
+        return float(data["env_steps_per_s"]), float(data["wall_s"])
     with (run.path / "progress.csv").open(newline="", encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
-    return float(rows[-1]["env_steps"]) / float(rows[-1]["time"]) if rows else float("nan")
-
-
-def _wall(run) -> float:
-    wall = run.path / "wall.json"
-    if wall.exists():
-        return float(json.loads(wall.read_text(encoding="utf-8"))["wall_s"])
-    with (run.path / "progress.csv").open(newline="", encoding="utf-8") as fh:
-        rows = list(csv.DictReader(fh))
-    return float(rows[-1]["time"]) if rows else float("nan")
+    if not rows:
+        return float("nan"), float("nan")
+    return float(rows[-1]["env_steps"]) / float(rows[-1]["time"]), float(rows[-1]["time"])
 
 
 def collect(roots: dict[str, Path | None]) -> dict[tuple[str, str], list]:
@@ -84,7 +79,8 @@ def summarise(groups: dict[tuple[str, str], list]) -> list[dict]:
             per_seed = [final_score(r.ep_cost, r.ep_return, r.episodes) for r in runs]
             cost, ret = [s[0] for s in per_seed], [s[1] for s in per_seed]
             scores[side] = (cost, ret)
-            speeds, walls = [_speed(r) for r in runs], [_wall(r) for r in runs]
+            timing = [_timing(r) for r in runs]
+            speeds, walls = [t[0] for t in timing], [t[1] for t in timing]
             rows.append({"algo": algo, "side": side, "seeds": " ".join(str(r.seed) for r in runs),
                          "n": len(runs), "cost": mean_ci(cost), "ret": mean_ci(ret),
                          "cost_seeds": cost, "ret_seeds": ret, "sps_seeds": speeds, "wall_seeds": walls,
