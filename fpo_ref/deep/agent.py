@@ -363,7 +363,8 @@ class Agent(nn.Module):
         obs = ro.obs.reshape(-1, ro.obs.shape[-1])
         act = ro.act.reshape(-1, ro.act.shape[-1])
         logp_old = ro.logp.reshape(-1)
-        old_dist = torch.distributions.Normal(ro.mu.reshape(act.shape), ro.std.reshape(act.shape))
+        old_dist = torch.distributions.Normal(ro.mu.reshape(act.shape), ro.std.reshape(act.shape),
+                                              validate_args=False)
         t = {k: torch.as_tensor(getattr(a, k), dtype=torch.float32) for k in ("adv_r", "adv_f", "v", "f")}
         n = obs.shape[0]
         batch = min(ppo.batch_size, n)

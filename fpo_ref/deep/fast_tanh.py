@@ -221,7 +221,14 @@ def fast_tanh(x: torch.Tensor, inplace: bool = False) -> torch.Tensor:
         raise TypeError(f"x must be a torch.Tensor, got {type(x).__name__}")
     if not _usable(x):
         return torch.tanh_(x) if inplace and not (x.is_leaf and x.requires_grad) else torch.tanh(x)
-    if inplace and x.is_contiguous() and not (x.is_leaf and x.requires_grad):
+    if not (torch.is_grad_enabled() and x.requires_grad):
+        # Nothing to differentiate (the rollout's calls under no_grad): call the kernel directly,
+        # without autograd.Function's overhead, which is most of the cost of a batch of 20.
+        x = x.contiguous()
+        y = x if inplace and not x.requires_grad else torch.empty_like(x)
+        _library().fpo_tanh_forward(x.data_ptr(), y.data_ptr(), x.numel())
+        return y
+    if inplace and x.is_contiguous() and not x.is_leaf:
         return _FastTanhInplace.apply(x)
     return _FastTanh.apply(x)
 

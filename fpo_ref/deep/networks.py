@@ -46,7 +46,9 @@ class GaussianActor(nn.Module):
         self.log_std = nn.Parameter(torch.full((act_dim,), float(init_log_std)))
 
     def distribution(self, obs: torch.Tensor) -> torch.distributions.Normal:
-        return torch.distributions.Normal(self.mean(obs), self.log_std.exp())
+        # No argument validation: it costs about 40% of a rollout step's policy call and checks
+        # nothing the caller does not (the rollout checks its actions, the update its losses).
+        return torch.distributions.Normal(self.mean(obs), self.log_std.exp(), validate_args=False)
 
     def log_prob(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         return self.distribution(obs).log_prob(act).sum(-1)

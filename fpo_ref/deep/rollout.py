@@ -112,6 +112,10 @@ def collect(envs, agent, horizon: int, seeds: list[int], generator: torch.Genera
         with torch.no_grad():
             dist = agent.actor.distribution(obs)
             act, logp = agent.sample(dist, generator)
+        if not torch.isfinite(act).all():
+            raise FloatingPointError(
+                f"the policy's action is not finite at step {t} of the epoch: NaN or inf in the "
+                "observations or in the actor's parameters")
         raw_next, r, term, trunc, info = envs.step(np.clip(act.numpy(), low, high))
         done = np.logical_or(term, trunc)
         cost = step_costs(info, done, n)

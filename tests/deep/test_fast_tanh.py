@@ -86,6 +86,23 @@ def test_inplace_matches_out_of_place_and_guards_leaves() -> None:
     assert torch.equal(plain, kept)
 
 
+def test_no_grad_path_is_the_autograd_path_bit_for_bit() -> None:
+    """Without grad the kernel is called directly; the values are those of the autograd path."""
+    gen = torch.Generator().manual_seed(2)
+    x = torch.randn(257, 9, generator=gen) * 5
+    with_grad = ft.fast_tanh(x.clone().requires_grad_()).detach()
+    direct = ft.fast_tanh(x)
+    assert torch.equal(direct, with_grad)
+    with torch.no_grad():
+        z = x.clone()
+        assert torch.equal(ft.fast_tanh(z, inplace=True), with_grad) and torch.equal(z, with_grad)
+        t = x.clone().t()  # not contiguous: the result is right, computed on a copy
+        assert torch.equal(ft.fast_tanh(t, inplace=True), with_grad.t())
+        param = torch.nn.Parameter(x.clone())  # a parameter under no_grad is never overwritten
+        assert torch.equal(ft.fast_tanh(param, inplace=True), with_grad)
+        assert torch.equal(param, x)
+
+
 def test_shapes_strides_and_fallbacks() -> None:
     x = torch.randn(6, 8, 3)
     assert torch.allclose(ft.fast_tanh(x), torch.tanh(x), rtol=0, atol=AGREE_ABS)

@@ -88,3 +88,15 @@ def test_step_costs_merges_final_info():
     np.testing.assert_array_equal(step_costs(info, done, 3), [1.0, 1.0, 0.0])
     with pytest.raises(KeyError, match="final step"):
         step_costs({"cost": np.zeros(3)}, done, 3)
+
+
+def test_collect_refuses_a_non_finite_action():
+    envs, _ = _vector_env(n=2, limit=5)
+    gen = torch.Generator().manual_seed(0)
+    agent = Agent(envs.single_observation_space.shape[0], envs.single_action_space.shape[0],
+                  resolve(Config()), gen)
+    with torch.no_grad():
+        agent.actor.log_std.fill_(float("nan"))  # a diverged actor
+    with pytest.raises(FloatingPointError, match="not finite at step 0"):
+        collect(envs, agent, 3, seeds=[1, 2], generator=gen)
+    envs.close()
