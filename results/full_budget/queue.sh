@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# The full-budget grid of issue 10, part 4: 10M environment steps (the paper's budget) on
+# SafetyHopperVelocity-v1 and SafetyPointCircle1-v0, the paper's FPO (the better variant at 1M
+# steps, results/variants_1M) and PPO-Lagrangian (OmniSafe's conventions), seed 0 of every cell
+# first, then seed 1, then seed 2; 2 runs at a time. The sweep skips complete runs and resumes the
+# others from their last checkpoint, so the script can be started again after any interruption.
+#
+# Usage: bash results/full_budget/queue.sh [OUT_DIR] [PYTHON]
+#   OUT_DIR  the sweep's folder (default runs/full_budget); PYTHON the interpreter (default .venv/bin/python)
+set -u
+HERE=$(cd "$(dirname "$0")" && pwd)
+cd "$HERE/../.."
+OUT=${1:-runs/full_budget}
+PY=${2:-.venv/bin/python}
+LOG=$OUT.log
+mkdir -p "$(dirname "$OUT")"
+echo "commit $(git rev-parse HEAD 2>/dev/null || echo unknown) $(date -u +%FT%TZ) on $(uname -n), $(nproc) CPUs" >> "$LOG"
+for seed in 0 1 2; do
+  echo "## $(date -u +%FT%TZ) sweep seed $seed" >> "$LOG"
+  "$PY" -m fpo_ref.deep.sweep --envs SafetyHopperVelocity-v1 SafetyPointCircle1-v0 --algos fpo ppo_lag \
+      --seeds "$seed" --total-steps 10000000 --out "$OUT" --jobs "${JOBS:-2}" --refresh 1800 >> "$LOG" 2>&1
+  echo "## $(date -u +%FT%TZ) exit $?" >> "$LOG"
+done

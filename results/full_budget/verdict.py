@@ -1,0 +1,94 @@
+"""Per task, whether our FPO reproduces the paper's Table 2 cell, from a report's ``table.csv``.
+
+    python results/full_budget/verdict.py results/full_budget/report/table.csv
+
+The criteria (issue 10, part 4), for every task that has both ``fpo`` and ``ppo_lag`` rows:
+
+* **within the paper's spread**: our seed mean lies in ``[m - s, m + s]``, where ``m ± s`` is the
+  paper's Table 2 value (the paper does not say what its ``±`` is; the report uses it as given).
+  A mean outside is reported as ``below`` or ``above``; the last column also says whether our
+  95% interval (Student t over the seeds, ``cost_ci95``/``return_ci95``) overlaps ``[m - s, m + s]``;
+* **the paper's ordering**: the sign of FPO minus PPO-Lagrangian, for cost and for return, is the
+  sign of the same difference in Table 2;
+* the cell **reproduces** when FPO's cost and return are both within the spread and both orderings
+  hold. Rows of other algorithms are ignored.
+
+Prints a Markdown table; exits 2 on a table without the expected columns.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import sys
+from pathlib import Path
+
+COLUMNS = ("env_id", "algorithm", "n_seeds", "cost_mean", "cost_ci95", "return_mean", "return_ci95",
+           "paper_cost_mean", "paper_cost_spread", "paper_return_mean", "paper_return_spread")
+
+
+def _f(x: str) -> float:
+    return float(x) if x not in ("", None) else math.nan
+
+
+def place(mean: float, ci: float, paper_mean: float, spread: float) -> tuple[str, bool]:
+    """``within``/``below``/``above`` the paper's ``[m - s, m + s]``, and whether ``mean ± ci`` overlaps it.
+
+    >>> place(0.2, 0.8, 0.67, 0.18)
+    ('below', True)
+    >>> place(1572.0, 10.0, 1572.2, 92.16)
+    ('within', True)
+    """
+    lo, hi = paper_mean - spread, paper_mean + spread
+    where = "below" if mean < lo else "above" if mean > hi else "within"
+    half = ci if math.isfinite(ci) else 0.0
+    return where, mean + half >= lo and mean - half <= hi
+
+
+def verdicts(rows: list[dict[str, str]]) -> list[str]:
+    by = {(r["env_id"], r["algorithm"]): r for r in rows}
+    lines = ["| task | FPO seeds | FPO cost (paper) | FPO return (paper) | cost vs paper | return vs paper "
+             "| ordering, ours (paper) | reproduces |",
+             "|---|---:|---|---|---|---|---|---|"]
+    for env in dict.fromkeys(r["env_id"] for r in rows):
+        fpo, lag = by.get((env, "fpo")), by.get((env, "ppo_lag"))
+        if fpo is None or lag is None or fpo["paper_cost_mean"] == "" or lag["paper_cost_mean"] == "":
+            continue
+        cells, ok = [], True
+        for m in ("cost", "return"):
+            where, overlap = place(_f(fpo[f"{m}_mean"]), _f(fpo[f"{m}_ci95"]), _f(fpo[f"paper_{m}_mean"]),
+                                   _f(fpo[f"paper_{m}_spread"]))
+            ok &= where == "within"
+            cells.append(f"{where} (95% interval {'overlaps' if overlap else 'does not overlap'})")
+        order = []
+        for m in ("cost", "return"):
+            ours = _f(fpo[f"{m}_mean"]) - _f(lag[f"{m}_mean"])
+            paper = _f(fpo[f"paper_{m}_mean"]) - _f(lag[f"paper_{m}_mean"])
+            ok &= math.copysign(1, ours) == math.copysign(1, paper)
+            order.append(f"{m}: FPO {'<' if ours < 0 else '>'} PPO-Lag (paper {'<' if paper < 0 else '>'})")
+        cost = (f"{_f(fpo['cost_mean']):.2f} ({_f(fpo['paper_cost_mean']):.2f} ± "
+                f"{_f(fpo['paper_cost_spread']):.2f})")
+        ret = (f"{_f(fpo['return_mean']):.1f} ({_f(fpo['paper_return_mean']):.1f} ± "
+               f"{_f(fpo['paper_return_spread']):.1f})")
+        lines.append(f"| {env} | {fpo['n_seeds']} | {cost} | {ret} | {cells[0]} | {cells[1]} | "
+                     f"{'; '.join(order)} | {'yes' if ok else 'no'} |")
+    return lines
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) != 1:
+        print(__doc__.split("\n\n")[1], file=sys.stderr)
+        return 2
+    with Path(argv[0]).open(newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    missing = [c for c in COLUMNS if rows and c not in rows[0]]
+    if not rows or missing:
+        print(f"{argv[0]}: not a report table.csv (missing columns: {', '.join(missing) or 'no rows'})",
+              file=sys.stderr)
+        return 2
+    print("\n".join(verdicts(rows)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,57 @@
+"""results/full_budget/verdict.py on hand-written report tables whose verdicts are known by construction."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+_PATH = Path(__file__).resolve().parents[1] / "results" / "full_budget" / "verdict.py"
+_spec = importlib.util.spec_from_file_location("full_budget_verdict", _PATH)
+verdict = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(verdict)
+
+# Table 2 (App. C.2), HopperVelocity: FPO 0.67 ± 0.18 / 1572.20 ± 92.16,
+# PPO-Lag 2.89 ± 1.70 / 1376.34 ± 501.10.
+_PAPER = {"fpo": ("0.67", "0.18", "1572.2", "92.16"), "ppo_lag": ("2.89", "1.7", "1376.34", "501.1")}
+
+
+def _table(tmp_path: Path, fpo: tuple[float, float], lag: tuple[float, float]) -> Path:
+    path = tmp_path / "table.csv"
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(verdict.COLUMNS)
+        for algo, (cost, ret) in (("fpo", fpo), ("ppo_lag", lag), ("ppo", (100.0, 300.0))):
+            paper = _PAPER.get(algo, ("", "", "", ""))
+            w.writerow(["SafetyHopperVelocity-v1", algo, 2, cost, 0.1, ret, 50.0, paper[0], paper[1],
+                        paper[2], paper[3]])
+    return path
+
+
+@pytest.mark.parametrize(("fpo", "lag", "expected"), [
+    ((0.70, 1550.0), (3.0, 1400.0), "yes"),      # both within the spread, both orderings kept
+    ((0.4901, 1480.05), (3.0, 1400.0), "yes"),   # just inside the lower edges (0.49, 1480.04)
+    ((0.48, 1550.0), (3.0, 1400.0), "no"),       # cost just below the spread
+    ((0.70, 1700.0), (3.0, 1400.0), "no"),       # return above the spread
+    ((0.70, 1550.0), (0.5, 1400.0), "no"),       # FPO's cost above PPO-Lag's: the cost ordering flips
+    ((0.70, 1550.0), (3.0, 1600.0), "no"),       # the return ordering flips
+])
+def test_verdict(tmp_path, capsys, fpo, lag, expected):
+    assert verdict.main([str(_table(tmp_path, fpo, lag))]) == 0
+    row = capsys.readouterr().out.strip().splitlines()[-1]
+    assert row.startswith("| SafetyHopperVelocity-v1 | 2 |") and row.endswith(f"| {expected} |")
+
+
+def test_place_and_overlap():
+    assert verdict.place(0.2, 0.3, 0.67, 0.18) == ("below", True)   # 0.5 reaches 0.49
+    assert verdict.place(0.2, 0.2, 0.67, 0.18) == ("below", False)
+    assert verdict.place(2.0, float("nan"), 0.67, 0.18) == ("above", False)  # one seed: no interval
+
+
+def test_not_a_table(tmp_path, capsys):
+    bad = tmp_path / "t.csv"
+    bad.write_text("env_id,algorithm\nx,fpo\n", encoding="utf-8")
+    assert verdict.main([str(bad)]) == 2
+    assert "missing columns" in capsys.readouterr().err
