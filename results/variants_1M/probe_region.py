@@ -1,0 +1,79 @@
+"""What the final policy's update sees: one fresh epoch of a trained run, split by the feasible region.
+
+    python results/variants_1M/probe_region.py RUN_DIR [RUN_DIR ...]
+
+Loads ``RUN_DIR``'s last checkpoint (networks, normaliser, ``beta``, ``lam_out``), collects one epoch
+(Table 1's 20 envs x 1000 steps) from resets seeded 1000-1019 (seeds no training epoch used), and
+computes the advantages as the update would. It prints
+
+* ``F_hat``: the feasibility critic on the epoch's states, with its share above 0.5 and 0.9, and
+  its correlation with a Monte-Carlo stand-in for the CDF, ``y_t = max(c_t, gamma_c y_{t+1})``
+  within the episode (the discounted indicator of a violation ahead, ``gamma_c`` of the run);
+* the share of steps inside the region (the run's ``--feasible-mask`` rule) and the step
+  violation rate ``mean c_t``;
+* inside the region, and outside it at steps without and with a violation (``c_t = 0`` / ``1``;
+  the released code's recovery advantage drives the latter): the mean size of the standardised
+  reward advantage and of the feasibility advantage, and the correlation of the policy's
+  advantage ``Ā`` with ``A`` and with ``-A_F`` (``Ā = w A - (1 - w) A_F`` inside and ``-A_F``
+  outside in the paper's FPO; docs/algorithm.md has the released code's mixing).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from fpo_ref.deep.agent import Agent
+from fpo_ref.deep.checkpoint import load_checkpoint
+from fpo_ref.deep.config import config_from_dict, resolve
+from fpo_ref.deep.rollout import collect
+from fpo_ref.deep.train import _load_agent_state, make_vector_env
+
+
+def _corr(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.corrcoef(a, b)[0, 1]) if a.std() > 0 and b.std() > 0 else float("nan")
+
+
+def probe(run: Path) -> None:
+    cfg = resolve(config_from_dict(json.loads((run / "config.json").read_text(encoding="utf-8")), saved=True))
+    envs = make_vector_env(cfg.run.env, cfg.run.num_envs)
+    agent = Agent(envs.single_observation_space.shape[0], envs.single_action_space.shape[0], cfg,
+                  torch.Generator().manual_seed(0))
+    ckpt = load_checkpoint(run)
+    _load_agent_state(agent, ckpt["agent"])  # networks, beta, lam_out, multiplier: as training resumes
+    horizon = cfg.run.steps_per_epoch // cfg.run.num_envs
+    ro, stats = collect(envs, agent, horizon, list(range(1000, 1000 + cfg.run.num_envs)),
+                        torch.Generator().manual_seed(1000))
+    envs.close()
+    a = agent.advantages(ro)
+    c = (ro.cost > 0).astype(np.float64)
+    done = ro.terminated | ro.truncated
+    mc = np.zeros_like(c)
+    for t in range(c.shape[0] - 1, -1, -1):
+        ahead = np.zeros(c.shape[1]) if t + 1 == c.shape[0] else np.where(done[t], 0.0, mc[t + 1])
+        mc[t] = np.maximum(c[t], cfg.ppo.cost_gamma * ahead)
+    f, inside = a.f, a.feasible
+    adv = agent.policy_advantage(a, np.arange(f.size))
+    lam_out = "" if agent.lam_out is None else f", lam_out {agent.lam_out.value:.2f}"
+    print(f"{run}: beta {agent.beta:.3f}{lam_out}, epoch's episodes: cost {stats.mean('costs'):.1f}, "
+          f"return {stats.mean('returns'):.1f}")
+    print(f"  F_hat mean {f.mean():.3f}, share > 0.5 {np.mean(f > 0.5):.2f}, > 0.9 {np.mean(f > 0.9):.2f}; "
+          f"corr(F_hat, MC) {_corr(f, mc.reshape(-1)):.2f} (MC mean {mc.mean():.3f})")
+    print(f"  inside the region {inside.mean():.3f} of the steps; step violation rate {c.mean():.3f}")
+    groups = (("inside", inside), ("outside, c=0", ~inside & ~a.violating),
+              ("outside, c=1", ~inside & a.violating))
+    for name, m in groups:
+        if m.sum() > 1:
+            print(f"  {name:12s} {m.sum():6d} steps: |A| {np.abs(a.adv_r_n[m]).mean():.3f}, "
+                  f"|A_F| {np.abs(a.adv_f_n[m]).mean():.3f} (standardised); corr(Ā, A) "
+                  f"{_corr(adv[m], a.adv_r_n[m]):.2f}, corr(Ā, -A_F) {_corr(adv[m], -a.adv_f_n[m]):.2f}")
+
+
+if __name__ == "__main__":
+    torch.set_num_threads(1)
+    for arg in sys.argv[1:]:
+        probe(Path(arg))
