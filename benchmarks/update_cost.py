@@ -96,10 +96,11 @@ def main() -> None:
     steps_per_update = args.update_iters * -(-args.steps_per_epoch // args.batch)
     kinds = ["torch", "fast", "identity"] if fast_tanh.available() else ["torch", "identity"]
     # Interleaved rounds, best of each: neighbouring measurements see the same machine load.
-    times = {k: float("inf") for k in kinds}
+    per_round = {k: [] for k in kinds}
     for _ in range(args.rounds):
         for k in kinds:
-            times[k] = min(times[k], _step_time(args.obs_dim, args.act_dim, args.batch, k, args.repeat))
+            per_round[k].append(_step_time(args.obs_dim, args.act_dim, args.batch, k, args.repeat))
+    times = {k: min(v) for k, v in per_round.items()}
     raw = raw_rate(args.env, 20, args.steps_per_epoch)
     rollout_s = args.steps_per_epoch / raw
     print(f"machine: {platform.machine()}, torch {torch.__version__}, {args.torch_threads} torch thread(s), "
@@ -115,7 +116,11 @@ def main() -> None:
     print(f"minibatch step (actor + V + F_phi, batch {args.batch}), best of {args.rounds} x {args.repeat}: "
           + ", ".join(f"{k} {t * 1e3:.2f} ms" for k, t in times.items()))
     for k in kinds[:-1]:
-        print(f"  {k} tanh step / identity step: {times[k] / times['identity']:.3f}")
+        # Per round, the ratio of neighbouring measurements, which see the same machine load; its
+        # median and quartiles say how far the best-of ratio can be trusted on a shared machine.
+        q1, med, q3 = np.percentile(np.divide(per_round[k], per_round["identity"]), [25, 50, 75])
+        print(f"  {k} tanh step / identity step: {times[k] / times['identity']:.3f} (best of each); "
+              f"per round: median {med:.3f}, quartiles {q1:.3f}-{q3:.3f}")
     print(f"update per epoch: {steps_per_update} steps -> "
           + ", ".join(f"{k} {steps_per_update * t:.2f} s" for k, t in times.items()))
     print(f"raw env stepping {raw:.0f} steps/s -> {rollout_s:.2f} s per epoch of {args.steps_per_epoch}")

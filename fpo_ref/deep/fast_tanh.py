@@ -8,7 +8,10 @@ evaluates the same function as a rational approximation in one vectorised C loop
 
 with ``deg P = 5``, ``deg Q = 4`` (coefficients fitted in float64 by ``benchmarks/fit_tanh.py``;
 float64 error of the fit 1.2e-9 on [0, 9], and ``1 - tanh(9) = 3.0e-8`` beyond the clip), the
-result clipped to [-1, 1]. Measured in
+result clipped to [-1, 1]. Where the compiler targets AVX2 with FMA the loop is written with
+vector intrinsics (the clips as ``min``/``max`` instructions, twice as fast as the compiler's own
+vectorisation of the NaN-keeping comparisons) and agrees bit for bit with the portable loop,
+which handles the tail and other machines. Measured in
 float32 against float64 ``tanh`` over [-20, 20] the kernel's error is at most 3.4e-7, within the
 1e-6 absolute agreement with ``torch.tanh`` that ``tests/deep/test_fast_tanh.py`` requires; NaN
 propagates, ``±inf`` maps to the value at ``±9`` (within 6e-8 of ``±1``). The backward pass is
@@ -55,9 +58,23 @@ def _horner(coef: tuple[float, ...]) -> str:
     return expr
 
 
+def _horner_avx(coef: tuple[float, ...], name: str) -> str:
+    lines = [f"__m256 {name} = _mm256_set1_ps({coef[-1]!r}f);"]
+    lines += [f"{name} = _mm256_fmadd_ps({name}, s, _mm256_set1_ps({c!r}f));" for c in reversed(coef[:-1])]
+    return "\n        ".join(lines)
+
+
+# The AVX2 loop computes the same operations as the portable one, with the clips as min/max
+# instructions: GCC compiles the portable loop's NaN-keeping comparisons to compare-and-blend
+# chains, which made it half as fast (benchmarks/update_cost.py). x86's min(a, b) and max(a, b)
+# return b when either is NaN, so min(c, v) and max(-c, v) keep a NaN v. Both loops give
+# bit-identical results (tests/deep/test_fast_tanh.py compares the vector body with the tail).
 _SOURCE = f"""
 #include <stddef.h>
-void fpo_tanh_forward(const float *restrict x, float *restrict y, ptrdiff_t n) {{
+#if defined(__AVX2__) && defined(__FMA__)
+#include <immintrin.h>
+#endif
+static void tanh_portable(const float *restrict x, float *restrict y, ptrdiff_t n) {{
 #pragma omp simd
     for (ptrdiff_t i = 0; i < n; ++i) {{
         float v = x[i];
@@ -68,6 +85,22 @@ void fpo_tanh_forward(const float *restrict x, float *restrict y, ptrdiff_t n) {
         t = t > 1.0f ? 1.0f : t;   /* the fit overshoots 1 by an ulp near the clip */
         y[i] = t < -1.0f ? -1.0f : t;
     }}
+}}
+void fpo_tanh_forward(const float *restrict x, float *restrict y, ptrdiff_t n) {{
+    ptrdiff_t i = 0;
+#if defined(__AVX2__) && defined(__FMA__)
+    const __m256 hi = _mm256_set1_ps({_CLIP}f), lo = _mm256_set1_ps(-{_CLIP}f);
+    const __m256 one = _mm256_set1_ps(1.0f), minus_one = _mm256_set1_ps(-1.0f);
+    for (; i + 8 <= n; i += 8) {{
+        __m256 v = _mm256_max_ps(lo, _mm256_min_ps(hi, _mm256_loadu_ps(x + i)));
+        __m256 s = _mm256_mul_ps(_mm256_mul_ps(v, v), _mm256_set1_ps(1.0f / {_CLIP * _CLIP}f));
+        {_horner_avx(_P, "p")}
+        {_horner_avx(_Q, "q")}
+        __m256 t = _mm256_div_ps(_mm256_mul_ps(v, p), q);
+        _mm256_storeu_ps(y + i, _mm256_max_ps(minus_one, _mm256_min_ps(one, t)));
+    }}
+#endif
+    tanh_portable(x + i, y + i, n - i);
 }}
 void fpo_tanh_backward(const float *restrict g, const float *restrict y, float *restrict out,
                        ptrdiff_t n) {{

@@ -103,6 +103,23 @@ def test_no_grad_path_is_the_autograd_path_bit_for_bit() -> None:
         assert torch.equal(param, x)
 
 
+def test_vector_body_and_tail_agree_bit_for_bit() -> None:
+    """Calls of fewer than 8 elements take the portable tail loop; longer ones the vector body.
+
+    The two are separate C loops (the body uses AVX2 min/max where available), so each element of
+    a long call must equal the same element computed in a call of 7.
+    """
+    gen = torch.Generator().manual_seed(3)
+    x = torch.cat([torch.randn(7 * 3000, generator=gen) * 6, _grid()[-14:]])
+    x = torch.cat([x, torch.tensor([math.nan, math.inf, -math.inf, 1e-40, -1e-40, 0.0, -0.0])])
+    x = x[: x.numel() // 7 * 7]
+    body = ft.fast_tanh(x)
+    tail = torch.cat([ft.fast_tanh(x[i:i + 7]) for i in range(0, x.numel(), 7)])
+    same = (body.view(torch.int32) == tail.view(torch.int32)) | (body.isnan() & tail.isnan())
+    assert bool(same.all()), f"{int((~same).sum())} elements differ"
+    assert int(body.isnan().sum()) == int(x.isnan().sum()) == 1
+
+
 def test_shapes_strides_and_fallbacks() -> None:
     x = torch.randn(6, 8, 3)
     assert torch.allclose(ft.fast_tanh(x), torch.tanh(x), rtol=0, atol=AGREE_ABS)
