@@ -110,9 +110,10 @@ def test_vector_body_and_tail_agree_bit_for_bit() -> None:
     a long call must equal the same element computed in a call of 7.
     """
     gen = torch.Generator().manual_seed(3)
-    x = torch.cat([torch.randn(7 * 3000, generator=gen) * 6, _grid()[-14:]])
-    x = torch.cat([x, torch.tensor([math.nan, math.inf, -math.inf, 1e-40, -1e-40, 0.0, -0.0])])
-    x = x[: x.numel() // 7 * 7]
+    # The special values first, so that the long call takes them through the vector body.
+    special = torch.tensor([math.nan, math.inf, -math.inf, 1e-40, -1e-40, 0.0, -0.0])
+    x = torch.cat([special, _grid()[-14:], torch.randn(7 * 3000, generator=gen) * 6])
+    assert x.numel() % 7 == 0
     body = ft.fast_tanh(x)
     tail = torch.cat([ft.fast_tanh(x[i:i + 7]) for i in range(0, x.numel(), 7)])
     same = (body.view(torch.int32) == tail.view(torch.int32)) | (body.isnan() & tail.isnan())
