@@ -10,15 +10,17 @@ with ``deg P = 5``, ``deg Q = 4`` (coefficients fitted in float64 by ``benchmark
 float64 error of the fit 1.2e-9 on [0, 9], and ``1 - tanh(9) = 3.0e-8`` beyond the clip), the
 result clipped to [-1, 1]. Where the compiler targets AVX2 with FMA the loop is written with
 vector intrinsics (the clips as ``min``/``max`` instructions, twice as fast as the compiler's own
-vectorisation of the NaN-keeping comparisons) and agrees bit for bit with the portable loop,
-which handles the tail and other machines. Measured in
+vectorisation of the NaN-keeping comparisons), 16 floats at a time where it also targets AVX-512F
+(there ``torch.tanh`` has AVX-512 code of its own, which the 8-wide loop did not match), and
+agrees bit for bit with the portable loop, which handles the tail and other machines. Measured in
 float32 against float64 ``tanh`` over [-20, 20] the kernel's error is at most 3.4e-7, within the
 1e-6 absolute agreement with ``torch.tanh`` that ``tests/deep/test_fast_tanh.py`` requires; NaN
 propagates, ``±inf`` maps to the value at ``±9`` (within 6e-8 of ``±1``). The backward pass is
 ``g · (1 - y²)`` from the saved output, as ``torch.tanh``'s own.
 
 The kernel is compiled on first use with the system C compiler (``$CC``, else ``cc``) into a cache
-folder (``$FPO_REF_CACHE`` or ``~/.cache/fpo_ref``) and loaded with ``ctypes``. Where no compiler is
+folder (``$FPO_REF_CACHE`` or ``~/.cache/fpo_ref``), one build per source, compiler and target
+CPU (the compiler's ``-march=native`` macros), and loaded with ``ctypes``. Where no compiler is
 available, :func:`available` is ``False`` and :func:`resolve_impl` maps ``auto`` to ``torch``.
 Only contiguous-able float32 CPU tensors use the kernel; anything else falls back to ``torch.tanh``.
 """
@@ -58,17 +60,41 @@ def _horner(coef: tuple[float, ...]) -> str:
     return expr
 
 
-def _horner_avx(coef: tuple[float, ...], name: str) -> str:
-    lines = [f"__m256 {name} = _mm256_set1_ps({coef[-1]!r}f);"]
-    lines += [f"{name} = _mm256_fmadd_ps({name}, s, _mm256_set1_ps({c!r}f));" for c in reversed(coef[:-1])]
-    return "\n        ".join(lines)
+def _vector_loop(width: int) -> str:
+    """The C loop over blocks of ``width`` floats (16: AVX-512F, 8: AVX2 with FMA) from ``i`` on.
+
+    Both widths compute the portable loop's operations in its order, one IEEE operation per vector
+    instruction (contracted multiply-adds as FMA), so every element gets the same bits whichever
+    loop it falls in.
+    """
+    v, f = {16: ("__m512", "_mm512"), 8: ("__m256", "_mm256")}[width]
+
+    def horner(coef: tuple[float, ...], name: str) -> str:
+        lines = [f"{v} {name} = {f}_set1_ps({coef[-1]!r}f);"]
+        lines += [f"{name} = {f}_fmadd_ps({name}, s, {f}_set1_ps({c!r}f));" for c in reversed(coef[:-1])]
+        return "\n        ".join(lines)
+
+    return f"""{{
+    const {v} hi = {f}_set1_ps({_CLIP}f), lo = {f}_set1_ps(-{_CLIP}f);
+    const {v} one = {f}_set1_ps(1.0f), minus_one = {f}_set1_ps(-1.0f);
+    for (; i + {width} <= n; i += {width}) {{
+        {v} v = {f}_max_ps(lo, {f}_min_ps(hi, {f}_loadu_ps(x + i)));
+        {v} s = {f}_mul_ps({f}_mul_ps(v, v), {f}_set1_ps(1.0f / {_CLIP * _CLIP}f));
+        {horner(_P, "p")}
+        {horner(_Q, "q")}
+        {v} t = {f}_div_ps({f}_mul_ps(v, p), q);
+        {f}_storeu_ps(y + i, {f}_max_ps(minus_one, {f}_min_ps(one, t)));
+    }}
+    }}"""
 
 
-# The AVX2 loop computes the same operations as the portable one, with the clips as min/max
+# The vector loops compute the same operations as the portable one, with the clips as min/max
 # instructions: GCC compiles the portable loop's NaN-keeping comparisons to compare-and-blend
 # chains, which made it half as fast (benchmarks/update_cost.py). x86's min(a, b) and max(a, b)
-# return b when either is NaN, so min(c, v) and max(-c, v) keep a NaN v. Both loops give
-# bit-identical results (tests/deep/test_fast_tanh.py compares the vector body with the tail).
+# return b when either is NaN, so min(c, v) and max(-c, v) keep a NaN v. Where the compiler targets
+# AVX-512F the body takes 16 floats at a time (the 8-wide loop alone was slower than torch.tanh's own
+# AVX-512 code there), then 8, then the portable loop takes the tail; all give bit-identical results
+# (tests/deep/test_fast_tanh.py compares the three).
 _SOURCE = f"""
 #include <stddef.h>
 #if defined(__AVX2__) && defined(__FMA__)
@@ -89,16 +115,10 @@ static void tanh_portable(const float *restrict x, float *restrict y, ptrdiff_t 
 void fpo_tanh_forward(const float *restrict x, float *restrict y, ptrdiff_t n) {{
     ptrdiff_t i = 0;
 #if defined(__AVX2__) && defined(__FMA__)
-    const __m256 hi = _mm256_set1_ps({_CLIP}f), lo = _mm256_set1_ps(-{_CLIP}f);
-    const __m256 one = _mm256_set1_ps(1.0f), minus_one = _mm256_set1_ps(-1.0f);
-    for (; i + 8 <= n; i += 8) {{
-        __m256 v = _mm256_max_ps(lo, _mm256_min_ps(hi, _mm256_loadu_ps(x + i)));
-        __m256 s = _mm256_mul_ps(_mm256_mul_ps(v, v), _mm256_set1_ps(1.0f / {_CLIP * _CLIP}f));
-        {_horner_avx(_P, "p")}
-        {_horner_avx(_Q, "q")}
-        __m256 t = _mm256_div_ps(_mm256_mul_ps(v, p), q);
-        _mm256_storeu_ps(y + i, _mm256_max_ps(minus_one, _mm256_min_ps(one, t)));
-    }}
+#if defined(__AVX512F__)
+    {_vector_loop(16)}
+#endif
+    {_vector_loop(8)}
 #endif
     tanh_portable(x + i, y + i, n - i);
 }}
@@ -146,6 +166,28 @@ def _compile(cc: str, out: Path) -> str | None:
     return "; ".join(errors)
 
 
+def _target_macros(cc: str) -> str:
+    """The compiler's predefined macros under ``-march=native`` (``""`` where it cannot say).
+
+    They name the instruction sets the kernel is built for, so a cache folder shared by machines
+    with different CPUs (a network home directory) holds one build per CPU kind instead of handing
+    an AVX-512 build to a machine without AVX-512.
+    """
+    try:
+        proc = subprocess.run([cc, *_ARCH_FLAGS[0], "-dM", "-E", "-x", "c", os.devnull],
+                              capture_output=True, text=True, timeout=60)
+    except (OSError, subprocess.TimeoutExpired):
+        return ""
+    return "\n".join(sorted(proc.stdout.splitlines())) if proc.returncode == 0 else ""
+
+
+def _cache_path(cc: str) -> Path:
+    """Where the build for this source, compiler, flags and target CPU lives in the cache folder."""
+    key = hashlib.sha256("\0".join((_SOURCE, cc, *_FLAGS, platform.machine(), sys.platform,
+                                    _target_macros(cc))).encode()).hexdigest()[:16]
+    return _cache_dir() / f"fpo_tanh-{key}.so"
+
+
 @functools.cache
 def _library() -> ctypes.CDLL | None:
     global _build_error
@@ -153,9 +195,7 @@ def _library() -> ctypes.CDLL | None:
     if shutil.which(cc) is None:
         _build_error = f"no C compiler ({cc!r} not found; set CC)"
         return None
-    key = hashlib.sha256("\0".join((_SOURCE, cc, *_FLAGS, platform.machine(), sys.platform))
-                         .encode()).hexdigest()[:16]
-    path = _cache_dir() / f"fpo_tanh-{key}.so"
+    path = _cache_path(cc)
     if not path.exists():
         try:
             err = _compile(cc, path)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import os
+import shutil
 
 import numpy as np
 import pytest
@@ -104,21 +106,47 @@ def test_no_grad_path_is_the_autograd_path_bit_for_bit() -> None:
 
 
 def test_vector_body_and_tail_agree_bit_for_bit() -> None:
-    """Calls of fewer than 8 elements take the portable tail loop; longer ones the vector body.
+    """Each of the kernel's loops gives every element the same bits.
 
-    The two are separate C loops (the body uses AVX2 min/max where available), so each element of
-    a long call must equal the same element computed in a call of 7.
+    Where the compiler targets AVX-512F a call takes blocks of 16 first, then of 8 (AVX2), then the
+    portable loop takes the rest (fewer than 8); on an AVX2 machine there is no 16-wide loop. So a
+    long call runs the widest loop, calls of 15 the 8-wide loop and the portable tail, and calls of
+    7 the portable loop alone; every element must be the same in all three.
     """
     gen = torch.Generator().manual_seed(3)
-    # The special values first, so that the long call takes them through the vector body.
+    # The special values first, so that the long call and the calls of 15 take them through the
+    # vector loops.
     special = torch.tensor([math.nan, math.inf, -math.inf, 1e-40, -1e-40, 0.0, -0.0])
-    x = torch.cat([special, _grid()[-14:], torch.randn(7 * 3000, generator=gen) * 6])
-    assert x.numel() % 7 == 0
+    x = torch.cat([special, _grid()[-14:], torch.randn(105 * 200 + 84, generator=gen) * 6])
+    assert x.numel() % 105 == 0  # whole calls of 7 and of 15
     body = ft.fast_tanh(x)
-    tail = torch.cat([ft.fast_tanh(x[i:i + 7]) for i in range(0, x.numel(), 7)])
-    same = (body.view(torch.int32) == tail.view(torch.int32)) | (body.isnan() & tail.isnan())
-    assert bool(same.all()), f"{int((~same).sum())} elements differ"
+    for chunk in (15, 7):
+        parts = torch.cat([ft.fast_tanh(x[i:i + chunk]) for i in range(0, x.numel(), chunk)])
+        same = (body.view(torch.int32) == parts.view(torch.int32)) | (body.isnan() & parts.isnan())
+        assert bool(same.all()), f"calls of {chunk}: {int((~same).sum())} elements differ"
     assert int(body.isnan().sum()) == int(x.isnan().sum()) == 1
+
+
+def test_kernel_cache_is_keyed_by_the_target_cpu(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A build for one CPU kind must not be loaded on another (a cache folder shared by machines)."""
+    cpu = {"macros": "#define __AVX2__ 1"}
+    monkeypatch.setattr(ft, "_target_macros", lambda cc: cpu["macros"])
+    avx2 = ft._cache_path("cc")
+    assert ft._cache_path("cc") == avx2  # one CPU kind, one build
+    cpu["macros"] = "#define __AVX2__ 1\n#define __AVX512F__ 1"
+    assert ft._cache_path("cc") != avx2
+    assert ft._cache_path("clang") != ft._cache_path("cc")
+
+
+def test_target_macros_names_the_compilers_target(monkeypatch: pytest.MonkeyPatch) -> None:
+    cc = os.environ.get("CC", "cc")
+    if shutil.which(cc) is None:
+        pytest.skip("no C compiler")
+    assert "#define __STDC__ 1" in ft._target_macros(cc).splitlines()
+    def no_compiler(*args, **kwargs):
+        raise OSError("no such file")
+    monkeypatch.setattr(ft.subprocess, "run", no_compiler)
+    assert ft._target_macros(cc) == ""  # cannot ask: an empty part of the key, not an error
 
 
 def test_shapes_strides_and_fallbacks() -> None:
