@@ -17,7 +17,7 @@ set -eu
 HERE=$(cd "$(dirname "$0")" && pwd)
 MODE=${1:?usage: carry.sh save|restore SWEEP_DIR}
 SWEEP=${2:?usage: carry.sh save|restore SWEEP_DIR}
-STORE=$HERE/resume
+STORE=${CARRY_STORE:-$HERE/resume}  # CARRY_STORE: another folder (the tests use one)
 PY=${PYTHON:-python3}
 
 # The number of epochs a run's config asks for, and the epoch its checkpoint has finished.

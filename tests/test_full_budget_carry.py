@@ -1,0 +1,79 @@
+"""results/full_budget/carry.sh: unfinished runs go to the store and come back; complete runs do not."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+_SCRIPT = Path(__file__).resolve().parents[1] / "results" / "full_budget" / "carry.sh"
+
+pytestmark = pytest.mark.skipif(shutil.which("bash") is None, reason="carry.sh is a bash script")
+
+
+def _run_folder(root: Path, name: str, epochs_done: int, epochs_total: int) -> Path:
+    """A run folder as train writes it: config, one progress row per epoch, a checkpoint, snapshots."""
+    run = root / name
+    (run / "snapshots").mkdir(parents=True)
+    cfg = {"run": {"total_steps": 20_000 * epochs_total, "steps_per_epoch": 20_000}}
+    (run / "config.json").write_text(json.dumps(cfg), encoding="utf-8")
+    rows = [f"{e},{20_000 * (e + 1)}" for e in range(epochs_done)]
+    (run / "progress.csv").write_text("\n".join(["epoch,env_steps", *rows]) + "\n", encoding="utf-8")
+    (run / "checkpoint.pt").write_bytes(os.urandom(64))
+    (run / "snapshots" / "epoch-00001.pt").write_bytes(b"snapshot")
+    (run / "train.log").write_text("log\n", encoding="utf-8")
+    return run
+
+
+def _carry(mode: str, sweep: Path, store: Path) -> str:
+    env = {**os.environ, "CARRY_STORE": str(store), "PYTHON": sys.executable}
+    proc = subprocess.run(["bash", str(_SCRIPT), mode, str(sweep)], capture_output=True, text=True,
+                          env=env, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout
+
+
+def test_save_then_restore_round_trip(tmp_path: Path) -> None:
+    sweep, store, fresh = tmp_path / "sweep", tmp_path / "store", tmp_path / "fresh"
+    part = _run_folder(sweep, "TaskA-v1/fpo-seed0", epochs_done=3, epochs_total=500)
+    _run_folder(sweep, "TaskA-v1/ppo_lag-seed0", epochs_done=500, epochs_total=500)
+    out = _carry("save", sweep, store)
+    assert "saved TaskA-v1/fpo-seed0 (progress rows 3 of 500)" in out
+    assert "complete, not carried: TaskA-v1/ppo_lag-seed0" in out
+    assert not (store / "TaskA-v1" / "ppo_lag-seed0").exists()
+    saved = store / "TaskA-v1" / "fpo-seed0"
+    for name in ("checkpoint.pt", "config.json", "progress.csv", "train.log", "snapshots/epoch-00001.pt"):
+        assert (saved / name).read_bytes() == (part / name).read_bytes(), name
+
+    out = _carry("restore", fresh, store)
+    assert "restored TaskA-v1/fpo-seed0" in out
+    back = fresh / "TaskA-v1" / "fpo-seed0"
+    assert (back / "checkpoint.pt").read_bytes() == (part / "checkpoint.pt").read_bytes()
+    assert (back / "snapshots" / "epoch-00001.pt").exists()
+
+
+def test_restore_keeps_a_sweeps_own_checkpoint_and_save_drops_finished_runs(tmp_path: Path) -> None:
+    sweep, store = tmp_path / "sweep", tmp_path / "store"
+    run = _run_folder(sweep, "TaskA-v1/fpo-seed0", epochs_done=3, epochs_total=500)
+    _carry("save", sweep, store)
+    newer = os.urandom(64)
+    (run / "checkpoint.pt").write_bytes(newer)
+    assert "kept TaskA-v1/fpo-seed0" in _carry("restore", sweep, store)
+    assert (run / "checkpoint.pt").read_bytes() == newer  # never overwritten by the older copy
+
+    # The run completes: the next save removes it from the store (data/ holds complete runs).
+    (run / "progress.csv").write_text(
+        "\n".join(["epoch,env_steps", *(f"{e},{e}" for e in range(500))]) + "\n", encoding="utf-8")
+    assert "complete, not carried" in _carry("save", sweep, store)
+    assert not (store / "TaskA-v1" / "fpo-seed0").exists()
+
+
+def test_bad_mode_is_an_error(tmp_path: Path) -> None:
+    proc = subprocess.run(["bash", str(_SCRIPT), "upload", str(tmp_path)], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 2 and "MODE must be save or restore" in proc.stderr
