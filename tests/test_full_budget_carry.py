@@ -20,7 +20,9 @@ def _run_folder(root: Path, name: str, epochs_done: int, epochs_total: int) -> P
     """A run folder as train writes it: config, one progress row per epoch, a checkpoint, snapshots."""
     run = root / name
     (run / "snapshots").mkdir(parents=True)
-    cfg = {"run": {"total_steps": 20_000 * epochs_total, "steps_per_epoch": 20_000}}
+    env, run_name = name.split("/")
+    cfg = {"run": {"env": env, "algo": run_name.split("-")[0], "seed": 0,
+                   "total_steps": 20_000 * epochs_total, "steps_per_epoch": 20_000}}
     (run / "config.json").write_text(json.dumps(cfg), encoding="utf-8")
     rows = [f"{e},{20_000 * (e + 1)}" for e in range(epochs_done)]
     (run / "progress.csv").write_text("\n".join(["epoch,env_steps", *rows]) + "\n", encoding="utf-8")

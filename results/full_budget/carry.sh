@@ -18,18 +18,13 @@ HERE=$(cd "$(dirname "$0")" && pwd)
 MODE=${1:?usage: carry.sh save|restore SWEEP_DIR}
 SWEEP=${2:?usage: carry.sh save|restore SWEEP_DIR}
 STORE=${CARRY_STORE:-$HERE/resume}  # CARRY_STORE: another folder (the tests use one)
-PY=${PYTHON:-python3}
+PY=${PYTHON:-$HERE/../../.venv/bin/python}  # PYTHON: an interpreter with fpo_ref installed
 
-# The number of epochs a run's config asks for, and the epoch its checkpoint has finished.
-epochs_done() {  # RUN_DIR -> "done total"
-  "$PY" - "$1" <<'EOF'
-import json, math, sys, csv
-from pathlib import Path
-run = Path(sys.argv[1])
-cfg = json.loads((run / "config.json").read_text())
-rows = list(csv.DictReader((run / "progress.csv").open()))
-print(len(rows), math.ceil(cfg["run"]["total_steps"] / cfg["run"]["steps_per_epoch"]))
-EOF
+# "done total": the run's progress rows and the epochs its config asks for, by the report's rule
+# (fpo_ref.deep.report.load_run), the one collect.sh applies when it counts a run complete.
+epochs_done() {  # RUN_DIR
+  "$PY" -c 'import sys; from pathlib import Path; from fpo_ref.deep.report import load_run
+r = load_run(Path(sys.argv[1])); print(len(r.env_steps), r.planned_epochs)' "$1"
 }
 
 case "$MODE" in

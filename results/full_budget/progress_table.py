@@ -13,13 +13,13 @@ hold the results.
 from __future__ import annotations
 
 import csv
-import json
-import math
 import sys
 from pathlib import Path
 
-#: Rows averaged for the progress figures: the last 10 epochs (2% of a 500-epoch run), enough to
-#: smooth epoch-to-epoch noise while following the run's current level.
+from fpo_ref.deep.report import final_score, load_run
+
+#: Epochs averaged for the progress figures: the last 10 (2% of a 500-epoch run), enough to smooth
+#: epoch-to-epoch noise while following the run's current level.
 LAST_EPOCHS = 10
 
 
@@ -28,19 +28,19 @@ def runs_in(folder: Path) -> dict[str, Path]:
     return {f"{p.parent.parent.name}/{p.parent.name}": p.parent for p in found}
 
 
-def row(name: str, run: Path) -> tuple[int, str]:
-    rows = list(csv.DictReader((run / "progress.csv").open(encoding="utf-8")))
-    cfg = json.loads((run / "config.json").read_text(encoding="utf-8"))
-    total = math.ceil(cfg["run"]["total_steps"] / cfg["run"]["steps_per_epoch"])
-    tail = rows[-LAST_EPOCHS:]
-    if not tail:
-        return 0, f"| {name.split('/')[0]} | {name.split('/')[1]} | 0 of {total} | 0 | - | - | - |"
-    cost = sum(float(r["ep_cost"]) for r in tail) / len(tail)
-    ret = sum(float(r["ep_return"]) for r in tail) / len(tail)
-    mult = rows[-1]["beta"] if cfg["run"]["algo"] == "fpo" else rows[-1]["multiplier"]
+def row(name: str, path: Path) -> tuple[int, str]:
+    """(epochs done, the markdown row); the means by the report's rule (epochs with an episode)."""
+    run = load_run(path)
+    n = len(run.env_steps)
     env, run_name = name.split("/")
-    return len(rows), (f"| {env} | {run_name} | {len(rows)} of {total} | {int(rows[-1]['env_steps']):,} | "
-                       f"{cost:.2f} | {ret:.1f} | {float(mult):.3f} |")
+    if n == 0:
+        return 0, f"| {env} | {run_name} | 0 of {run.planned_epochs} | 0 | - | - | - |"
+    cost, ret, _ = final_score(run.ep_cost, run.ep_return, run.episodes, share=min(1.0, LAST_EPOCHS / n))
+    with open(path / "progress.csv", newline="", encoding="utf-8") as fh:
+        last = list(csv.DictReader(fh))[-1]
+    mult = last["beta"] if run.algo == "fpo" else last["multiplier"]
+    return n, (f"| {env} | {run_name} | {n} of {run.planned_epochs} | {int(run.env_steps[-1]):,} | "
+               f"{cost:.2f} | {ret:.1f} | {float(mult):.3f} |")
 
 
 def main(argv: list[str]) -> int:
