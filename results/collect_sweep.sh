@@ -12,4 +12,6 @@ for cfg in "$SRC"/*/*/config.json; do
   cp "$run/config.json" "$run/progress.csv" "$DEST/data/$rel/"
 done
 if [ -f "$SRC.log" ]; then cp "$SRC.log" "$DEST/sweep.log"; fi
-.venv/bin/python -m fpo_ref.deep.report "$DEST/data" --out "$DEST/report"
+# repository-relative paths, so that the report's README names no machine's folders
+REL=$(realpath --relative-to="$PWD" "$DEST")
+.venv/bin/python -m fpo_ref.deep.report "$REL/data" --out "$REL/report"

@@ -47,7 +47,21 @@ def test_verdict(tmp_path, capsys, fpo, lag, expected):
 def test_place_and_overlap():
     assert verdict.place(0.2, 0.3, 0.67, 0.18) == ("below", True)   # 0.5 reaches 0.49
     assert verdict.place(0.2, 0.2, 0.67, 0.18) == ("below", False)
-    assert verdict.place(2.0, float("nan"), 0.67, 0.18) == ("above", False)  # one seed: no interval
+    assert verdict.place(2.0, float("nan"), 0.67, 0.18) == ("above", None)  # one seed: no interval
+
+
+def test_one_seed_is_provisional(tmp_path, capsys):
+    path = _table(tmp_path, (0.70, 1550.0), (3.0, 1400.0))
+    rows = path.read_text(encoding="utf-8").splitlines()
+    # one seed: n_seeds 1 and no interval (the report writes NaN), as report.py does for a single run
+    rows = [rows[0]] + [r.replace(",2,", ",1,", 1).replace(",0.1,", ",nan,").replace(",50.0,", ",nan,")
+                        for r in rows[1:]]
+    path.write_text("\n".join(rows) + "\n", encoding="utf-8")
+    assert verdict.main([str(path)]) == 0
+    row = capsys.readouterr().out.strip().splitlines()[-1]
+    assert row.startswith("| SafetyHopperVelocity-v1 | 1 |")
+    assert row.count("within (one seed, no interval)") == 2
+    assert row.endswith("| yes (one seed: provisional) |")
 
 
 def test_not_a_table(tmp_path, capsys):

@@ -11,7 +11,8 @@ The criteria (issue 10, part 4), for every task that has both ``fpo`` and ``ppo_
 * **the paper's ordering**: the sign of FPO minus PPO-Lagrangian, for cost and for return, is the
   sign of the same difference in Table 2;
 * the cell **reproduces** when FPO's cost and return are both within the spread and both orderings
-  hold. Rows of other algorithms are ignored.
+  hold. Rows of other algorithms are ignored. With one FPO seed there is no interval and the verdict is
+  marked provisional.
 
 Prints a Markdown table; exits 2 on a table without the expected columns.
 """
@@ -31,18 +32,22 @@ def _f(x: str) -> float:
     return float(x) if x not in ("", None) else math.nan
 
 
-def place(mean: float, ci: float, paper_mean: float, spread: float) -> tuple[str, bool]:
-    """``within``/``below``/``above`` the paper's ``[m - s, m + s]``, and whether ``mean ± ci`` overlaps it.
+def place(mean: float, ci: float, paper_mean: float, spread: float) -> tuple[str, bool | None]:
+    """``within``/``below``/``above`` the paper's ``[m - s, m + s]``, and whether ``mean ± ci`` overlaps it
+    (``None`` when there is no interval: one seed gives ``ci`` NaN).
 
     >>> place(0.2, 0.8, 0.67, 0.18)
     ('below', True)
     >>> place(1572.0, 10.0, 1572.2, 92.16)
     ('within', True)
+    >>> place(0.2, float("nan"), 0.67, 0.18)
+    ('below', None)
     """
     lo, hi = paper_mean - spread, paper_mean + spread
     where = "below" if mean < lo else "above" if mean > hi else "within"
-    half = ci if math.isfinite(ci) else 0.0
-    return where, mean + half >= lo and mean - half <= hi
+    if not math.isfinite(ci):
+        return where, None
+    return where, mean + ci >= lo and mean - ci <= hi
 
 
 def verdicts(rows: list[dict[str, str]]) -> list[str]:
@@ -59,7 +64,8 @@ def verdicts(rows: list[dict[str, str]]) -> list[str]:
             where, overlap = place(_f(fpo[f"{m}_mean"]), _f(fpo[f"{m}_ci95"]), _f(fpo[f"paper_{m}_mean"]),
                                    _f(fpo[f"paper_{m}_spread"]))
             ok &= where == "within"
-            cells.append(f"{where} (95% interval {'overlaps' if overlap else 'does not overlap'})")
+            cells.append(f"{where} (one seed, no interval)" if overlap is None else
+                         f"{where} (95% interval {'overlaps' if overlap else 'does not overlap'})")
         order = []
         for m in ("cost", "return"):
             ours = _f(fpo[f"{m}_mean"]) - _f(lag[f"{m}_mean"])
@@ -70,8 +76,9 @@ def verdicts(rows: list[dict[str, str]]) -> list[str]:
                 f"{_f(fpo['paper_cost_spread']):.2f})")
         ret = (f"{_f(fpo['return_mean']):.1f} ({_f(fpo['paper_return_mean']):.1f} ± "
                f"{_f(fpo['paper_return_spread']):.1f})")
+        provisional = " (one seed: provisional)" if int(fpo["n_seeds"]) < 2 else ""
         lines.append(f"| {env} | {fpo['n_seeds']} | {cost} | {ret} | {cells[0]} | {cells[1]} | "
-                     f"{'; '.join(order)} | {'yes' if ok else 'no'} |")
+                     f"{'; '.join(order)} | {'yes' if ok else 'no'}{provisional} |")
     return lines
 
 
