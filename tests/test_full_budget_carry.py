@@ -1,4 +1,5 @@
-"""results/full_budget/carry.sh: unfinished runs go to the store and come back; complete runs do not."""
+"""results/full_budget/carry.sh: unfinished runs go to the store and come back; complete runs go to the
+data folder with their final checkpoint and come back from there, so that a sweep skips them."""
 
 from __future__ import annotations
 
@@ -33,7 +34,8 @@ def _run_folder(root: Path, name: str, epochs_done: int, epochs_total: int) -> P
 
 
 def _carry(mode: str, sweep: Path, store: Path) -> str:
-    env = {**os.environ, "CARRY_STORE": str(store), "PYTHON": sys.executable}
+    env = {**os.environ, "CARRY_STORE": str(store), "CARRY_DONE": str(store.parent / "done"),
+           "PYTHON": sys.executable}
     proc = subprocess.run(["bash", str(_SCRIPT), mode, str(sweep)], capture_output=True, text=True,
                           env=env, timeout=60)
     assert proc.returncode == 0, proc.stderr
@@ -44,22 +46,31 @@ def test_save_then_restore_round_trip(tmp_path: Path) -> None:
     sweep, store, fresh = tmp_path / "sweep", tmp_path / "store", tmp_path / "fresh"
     part = _run_folder(sweep, "TaskA-v1/fpo-seed0", epochs_done=3, epochs_total=500)
     _run_folder(sweep, "TaskA-v1/ppo_lag-seed0", epochs_done=500, epochs_total=500)
+    full = sweep / "TaskA-v1" / "ppo_lag-seed0"
     out = _carry("save", sweep, store)
     assert "saved TaskA-v1/fpo-seed0 (progress rows 3 of 500)" in out
-    assert "complete, not carried: TaskA-v1/ppo_lag-seed0" in out
+    assert f"complete: TaskA-v1/ppo_lag-seed0, final checkpoint kept in {tmp_path / 'done'}" in out
     assert not (store / "TaskA-v1" / "ppo_lag-seed0").exists()
     saved = store / "TaskA-v1" / "fpo-seed0"
     for name in ("checkpoint.pt", "config.json", "progress.csv", "train.log", "snapshots/epoch-00001.pt"):
         assert (saved / name).read_bytes() == (part / name).read_bytes(), name
+    final = tmp_path / "done" / "TaskA-v1" / "ppo_lag-seed0"
+    for name in ("checkpoint.pt", "config.json", "progress.csv"):
+        assert (final / name).read_bytes() == (full / name).read_bytes(), name
+    assert not (tmp_path / "done" / "TaskA-v1" / "fpo-seed0").exists()
 
     out = _carry("restore", fresh, store)
-    assert "restored TaskA-v1/fpo-seed0" in out
+    assert "restored TaskA-v1/fpo-seed0\n" in out
+    assert "restored TaskA-v1/ppo_lag-seed0 (complete)" in out
     back = fresh / "TaskA-v1" / "fpo-seed0"
     assert (back / "checkpoint.pt").read_bytes() == (part / "checkpoint.pt").read_bytes()
     assert (back / "snapshots" / "epoch-00001.pt").exists()
+    done_back = fresh / "TaskA-v1" / "ppo_lag-seed0"
+    for name in ("checkpoint.pt", "config.json", "progress.csv"):
+        assert (done_back / name).read_bytes() == (full / name).read_bytes(), name
 
 
-def test_restore_keeps_a_sweeps_own_checkpoint_and_save_drops_finished_runs(tmp_path: Path) -> None:
+def test_restore_keeps_a_sweeps_own_checkpoint_and_save_moves_finished_runs(tmp_path: Path) -> None:
     sweep, store = tmp_path / "sweep", tmp_path / "store"
     run = _run_folder(sweep, "TaskA-v1/fpo-seed0", epochs_done=3, epochs_total=500)
     _carry("save", sweep, store)
@@ -68,11 +79,20 @@ def test_restore_keeps_a_sweeps_own_checkpoint_and_save_drops_finished_runs(tmp_
     assert "kept TaskA-v1/fpo-seed0" in _carry("restore", sweep, store)
     assert (run / "checkpoint.pt").read_bytes() == newer  # never overwritten by the older copy
 
-    # The run completes: the next save removes it from the store (data/ holds complete runs).
+    # The run completes: the next save moves it from the store to the data folder, final checkpoint
+    # included, and a restore from both brings back the complete run, not the stale unfinished copy.
+    stale = store / "TaskA-v1" / "fpo-seed0"
+    shutil.copytree(stale, tmp_path / "stale")
     (run / "progress.csv").write_text(
         "\n".join(["epoch,env_steps", *(f"{e},{e}" for e in range(500))]) + "\n", encoding="utf-8")
-    assert "complete, not carried" in _carry("save", sweep, store)
-    assert not (store / "TaskA-v1" / "fpo-seed0").exists()
+    assert "complete: TaskA-v1/fpo-seed0, final checkpoint kept in" in _carry("save", sweep, store)
+    assert not stale.exists()
+    assert (tmp_path / "done" / "TaskA-v1" / "fpo-seed0" / "checkpoint.pt").read_bytes() == newer
+    shutil.copytree(tmp_path / "stale", stale)  # an old resume/ copy left behind by hand
+    fresh = tmp_path / "fresh"
+    out = _carry("restore", fresh, store)
+    assert "restored TaskA-v1/fpo-seed0 (complete)" in out and "kept TaskA-v1/fpo-seed0" in out
+    assert (fresh / "TaskA-v1" / "fpo-seed0" / "checkpoint.pt").read_bytes() == newer
 
 
 def test_bad_mode_is_an_error(tmp_path: Path) -> None:

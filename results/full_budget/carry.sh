@@ -3,21 +3,25 @@
 # run takes longer than a working session on a 2-core machine, and a new machine starts without
 # the last one's files.
 #
-#   bash results/full_budget/carry.sh save SWEEP_DIR     # SWEEP_DIR's unfinished runs -> resume/
-#   bash results/full_budget/carry.sh restore SWEEP_DIR  # resume/ -> SWEEP_DIR (runs it lacks only)
+#   bash results/full_budget/carry.sh save SWEEP_DIR     # unfinished runs -> resume/, complete -> data/
+#   bash results/full_budget/carry.sh restore SWEEP_DIR  # resume/ and data/ -> SWEEP_DIR (runs it lacks only)
 #
 # `save` copies, per run that has a checkpoint, checkpoint.pt first and then config.json,
 # progress.csv, train.log and snapshots/ into results/full_budget/resume/<env>/<run>/. Checkpoints
 # are written atomically and `train --resume` drops progress rows past the checkpoint, so a copy
-# taken while the run trains is consistent. Complete runs belong in data/ (collect.sh), so `save`
-# removes their folder from resume/. `restore` copies a saved run back only where SWEEP_DIR has no
-# checkpoint for it; the queue then resumes it (bit-identical to an uninterrupted run, since the
-# checkpoint is taken at an epoch boundary).
+# taken while the run trains is consistent. A complete run leaves resume/: `save` puts its final
+# checkpoint.pt, config.json and progress.csv into data/<env>/<run>/ (beside collect.sh's copies),
+# which keeps the trained policy and lets the next machine's sweep see the run as complete instead of
+# training it again. `restore` copies a run back, from resume/ (unfinished) and from data/ (complete,
+# where data/ has its checkpoint), only where SWEEP_DIR has no checkpoint for it; the queue then
+# resumes the unfinished ones (bit-identical to an uninterrupted run on the same machine, since the
+# checkpoint is taken at an epoch boundary) and skips the complete ones.
 set -eu
 HERE=$(cd "$(dirname "$0")" && pwd)
 MODE=${1:?usage: carry.sh save|restore SWEEP_DIR}
 SWEEP=${2:?usage: carry.sh save|restore SWEEP_DIR}
 STORE=${CARRY_STORE:-$HERE/resume}  # CARRY_STORE: another folder (the tests use one)
+DONE=${CARRY_DONE:-$HERE/data}      # CARRY_DONE: where complete runs' final checkpoints go
 PY=${PYTHON:-$HERE/../../.venv/bin/python}  # PYTHON: an interpreter with fpo_ref installed
 
 # "done total": the run's progress rows and the epochs its config asks for, by the report's rule
@@ -36,7 +40,10 @@ case "$MODE" in
       counts=$(epochs_done "$run") || { echo "carry.sh: cannot read $run's config.json or progress.csv" >&2; exit 1; }
       read -r done total <<< "$counts"
       if [ "$done" -ge "$total" ]; then
-        rm -rf "$dest"; echo "complete, not carried: $name"; continue
+        final=$DONE/$name; mkdir -p "$final"
+        cp "$ckpt" "$final/checkpoint.pt.tmp" && mv "$final/checkpoint.pt.tmp" "$final/checkpoint.pt"
+        cp "$run/config.json" "$run/progress.csv" "$final/"
+        rm -rf "$dest"; echo "complete: $name, final checkpoint kept in $DONE"; continue
       fi
       mkdir -p "$dest"
       cp "$ckpt" "$dest/checkpoint.pt.tmp" && mv "$dest/checkpoint.pt.tmp" "$dest/checkpoint.pt"
@@ -47,14 +54,14 @@ case "$MODE" in
     done
     ;;
   restore)
-    [ -d "$STORE" ] || { echo "nothing to restore: no $STORE"; exit 0; }
-    for ckpt in "$STORE"/*/*/checkpoint.pt; do
+    [ -d "$STORE" ] || [ -d "$DONE" ] || { echo "nothing to restore: no $STORE or $DONE"; exit 0; }
+    for ckpt in "$DONE"/*/*/checkpoint.pt "$STORE"/*/*/checkpoint.pt; do  # a complete run wins
       [ -e "$ckpt" ] || continue
       src=$(dirname "$ckpt"); name=$(basename "$(dirname "$src")")/$(basename "$src")
       run=$SWEEP/$name
       if [ -e "$run/checkpoint.pt" ]; then echo "kept $name: $SWEEP has its own checkpoint"; continue; fi
       mkdir -p "$run"; cp -r "$src"/. "$run/"
-      echo "restored $name"
+      case "$ckpt" in "$DONE"/*) echo "restored $name (complete)" ;; *) echo "restored $name" ;; esac
     done
     ;;
   *) echo "carry.sh: MODE must be save or restore, not '$MODE'" >&2; exit 2 ;;
