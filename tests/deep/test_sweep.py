@@ -174,8 +174,12 @@ def test_ctrl_c_stops_the_runs_and_keeps_their_checkpoints(tmp_path):
     out = (tmp_path / "grid").resolve()
     run_dir = out / ENV / "ppo-seed0"
     cmd = [sys.executable, "-m", "fpo_ref.deep.sweep", *_sweep_argv(out, ["ppo"], [0], total=200_000)]
+    # SIGINT back to its default in the sweep process: a test session started in the background by a
+    # non-interactive shell (`pytest ... &`) ignores SIGINT, the ignore survives exec, and Python
+    # then installs no KeyboardInterrupt handler, so the sweep would never see the Ctrl-C under test.
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env={**os.environ, "PYTHONPATH": str(Path(sweep.__file__).parents[2])})
+                            env={**os.environ, "PYTHONPATH": str(Path(sweep.__file__).parents[2])},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + WAIT_S
         while not ((run_dir / "checkpoint.pt").exists() and len(_epochs(run_dir)) >= 1):
