@@ -288,6 +288,16 @@ def test_cdf_gae_ignores_everything_after_a_violation(seed, n_steps, gamma, lam)
     np.testing.assert_allclose(a[: violation + 1], b[: violation + 1], rtol=0, atol=F64_ATOL)
 
 
+@given(rollouts())
+def test_cdf_gae_at_a_violating_step_is_one_minus_f(case):
+    """At a step with ``c_t = 1`` the CDF is 1 and the trace is cut, so ``A_t = 1 − F(x_t)``: a function
+    of the state alone, the same whatever follows, terminated, truncated or not (findings F-I-15)."""
+    d, gamma, lam = case
+    a = cdf_gae(*cdf_args(d), gamma, lam)
+    c = d["c"]
+    np.testing.assert_allclose(a[c], 1.0 - d["f"][c], rtol=0, atol=F64_ATOL)
+
+
 # ------------------------------------- negative test: truncation is not termination
 
 
