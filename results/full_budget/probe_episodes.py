@@ -15,28 +15,24 @@ the means of Gymnasium's reward terms (``info["reward_*"]``) per step.
 from __future__ import annotations
 
 import argparse
-import json
+import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from fpo_ref.deep.agent import Agent
-from fpo_ref.deep.checkpoint import load_checkpoint
-from fpo_ref.deep.config import config_from_dict, resolve
 from fpo_ref.deep.envs.registry import make_env
-from fpo_ref.deep.train import _load_agent_state
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # results/: probe_common
+from probe_common import run_config, trained_agent
 
 SEED0 = 2000  # first reset seed; training used seeds below the run's epochs x envs
 
 
 def play(run: Path, episodes: int) -> None:
-    cfg = resolve(config_from_dict(json.loads((run / "config.json").read_text(encoding="utf-8")), saved=True))
+    cfg = run_config(run)
     env = make_env(cfg.run.env)
-    agent = Agent(env.observation_space.shape[0], env.action_space.shape[0], cfg,
-                  torch.Generator().manual_seed(0))
-    ckpt = load_checkpoint(run)
-    _load_agent_state(agent, ckpt["agent"])
+    agent, ckpt = trained_agent(run, cfg, env.observation_space.shape[0], env.action_space.shape[0])
     low, high = env.action_space.low, env.action_space.high
     print(f"{run}: epoch {ckpt['epoch']}, {ckpt['env_steps']:,} env steps")
     for mode in ("sampled", "mean"):

@@ -3,7 +3,7 @@
     python results/full_budget/probe_violation_runs.py RUN_DIR [RUN_DIR ...]
 
 For an FPO run: loads its final checkpoint, collects one epoch (Table 1's 20 envs x 1000 steps)
-from resets seeded 1000-1019 as ``results/variants_1M/probe_region.py`` does, and computes the
+from resets seeded 1000-1019 (``results/probe_common.fresh_epoch``, as ``probe_region.py``), and computes the
 update's advantages. It prints the share of violating steps (``c_t = 1``: the step's action led to
 a violating state), ``F̂`` and the raw (unstandardised) feasibility advantage ``A_F`` at violating
 and at other steps, and the length of the run of consecutive violating steps that each violating
@@ -16,18 +16,14 @@ the first violation only; a task's episode cost counts every violating step.
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from fpo_ref.deep.agent import Agent
-from fpo_ref.deep.checkpoint import load_checkpoint
-from fpo_ref.deep.config import config_from_dict, resolve
-from fpo_ref.deep.rollout import collect
-from fpo_ref.deep.train import _load_agent_state, make_vector_env
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # results/: probe_common
+from probe_common import fresh_epoch, run_config
 
 
 def violation_runs(c: np.ndarray, done: np.ndarray) -> np.ndarray:
@@ -47,20 +43,14 @@ def violation_runs(c: np.ndarray, done: np.ndarray) -> np.ndarray:
 
 
 def probe(run: Path) -> None:
-    cfg = resolve(config_from_dict(json.loads((run / "config.json").read_text(encoding="utf-8")), saved=True))
-    if cfg.run.algo != "fpo":
-        raise SystemExit(f"{run}: an FPO run is needed (this one is {cfg.run.algo})")
-    envs = make_vector_env(cfg.run.env, cfg.run.num_envs)
-    agent = Agent(envs.single_observation_space.shape[0], envs.single_action_space.shape[0], cfg,
-                  torch.Generator().manual_seed(0))
-    _load_agent_state(agent, load_checkpoint(run)["agent"])
-    ro, _ = collect(envs, agent, cfg.run.steps_per_epoch // cfg.run.num_envs,
-                    list(range(1000, 1000 + cfg.run.num_envs)), torch.Generator().manual_seed(1000))
-    envs.close()
+    if run_config(run).run.algo != "fpo":
+        raise SystemExit(f"{run}: an FPO run is needed (this one is {run_config(run).run.algo})")
+    cfg, agent, ro, _ = fresh_epoch(run)
     a = agent.advantages(ro)
     c = ro.cost > 0
     f, adv_f = np.asarray(a.f).reshape(c.shape), np.asarray(a.adv_f).reshape(c.shape)
-    runs = violation_runs(c, ro.terminated | ro.truncated)  # (T, n_envs)
+    done = ro.terminated | ro.truncated
+    runs = violation_runs(c, done)  # (T, n_envs)
     print(f"{run}: gamma_c {cfg.ppo.cost_gamma}, lambda {cfg.ppo.lam}; violating steps {c.mean():.4f}")
     if not c.any():
         print("  no violating step in the epoch")
@@ -69,7 +59,6 @@ def probe(run: Path) -> None:
           f"raw A_F mean {adv_f[c].mean():.4f}, std {adv_f[c].std():.4f}, min {adv_f[c].min():.4f}")
     print(f"  other steps:     F_hat mean {f[~c].mean():.3f}, raw A_F mean {adv_f[~c].mean():.4f}, "
           f"std {adv_f[~c].std():.4f}")
-    done = ro.terminated | ro.truncated
     carried = np.zeros(c.shape, bool)  # the step continues a run begun before it in its episode
     carried[1:] = c[:-1] & ~done[:-1]
     starts = c & ~carried

@@ -20,18 +20,14 @@ computes the advantages as the update would. It prints
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from fpo_ref.deep.agent import Agent
-from fpo_ref.deep.checkpoint import load_checkpoint
-from fpo_ref.deep.config import config_from_dict, resolve
-from fpo_ref.deep.rollout import collect
-from fpo_ref.deep.train import _load_agent_state, make_vector_env
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # results/: probe_common
+from probe_common import fresh_epoch
 
 
 def _corr(a: np.ndarray, b: np.ndarray) -> float:
@@ -39,16 +35,7 @@ def _corr(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def probe(run: Path) -> None:
-    cfg = resolve(config_from_dict(json.loads((run / "config.json").read_text(encoding="utf-8")), saved=True))
-    envs = make_vector_env(cfg.run.env, cfg.run.num_envs)
-    agent = Agent(envs.single_observation_space.shape[0], envs.single_action_space.shape[0], cfg,
-                  torch.Generator().manual_seed(0))
-    ckpt = load_checkpoint(run)
-    _load_agent_state(agent, ckpt["agent"])  # networks, beta, lam_out, multiplier: as training resumes
-    horizon = cfg.run.steps_per_epoch // cfg.run.num_envs
-    ro, stats = collect(envs, agent, horizon, list(range(1000, 1000 + cfg.run.num_envs)),
-                        torch.Generator().manual_seed(1000))
-    envs.close()
+    cfg, agent, ro, stats = fresh_epoch(run)
     a = agent.advantages(ro)
     c = (ro.cost > 0).astype(np.float64)
     done = ro.terminated | ro.truncated
