@@ -18,12 +18,16 @@ _spec.loader.exec_module(verdict)
 _PAPER = {"fpo": ("0.67", "0.18", "1572.2", "92.16"), "ppo_lag": ("2.89", "1.7", "1376.34", "501.1")}
 
 
-def _table(tmp_path: Path, fpo: tuple[float, float], lag: tuple[float, float]) -> Path:
+def _table(tmp_path: Path, fpo: tuple[float, float], lag: tuple[float, float],
+           released: tuple[float, float] | None = None) -> Path:
     path = tmp_path / "table.csv"
+    rows = [("fpo", fpo), ("ppo_lag", lag), ("ppo", (100.0, 300.0))]
+    if released is not None:  # a tagged variant: the report writes no paper columns for it
+        rows.append(("fpo-released", released))
     with path.open("w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(verdict.COLUMNS)
-        for algo, (cost, ret) in (("fpo", fpo), ("ppo_lag", lag), ("ppo", (100.0, 300.0))):
+        for algo, (cost, ret) in rows:
             paper = _PAPER.get(algo, ("", "", "", ""))
             w.writerow(["SafetyHopperVelocity-v1", algo, 2, cost, 0.1, ret, 50.0, paper[0], paper[1],
                         paper[2], paper[3]])
@@ -41,7 +45,7 @@ def _table(tmp_path: Path, fpo: tuple[float, float], lag: tuple[float, float]) -
 def test_verdict(tmp_path, capsys, fpo, lag, expected):
     assert verdict.main([str(_table(tmp_path, fpo, lag))]) == 0
     row = capsys.readouterr().out.strip().splitlines()[-1]
-    assert row.startswith("| SafetyHopperVelocity-v1 | 2 |") and row.endswith(f"| {expected} |")
+    assert row.startswith("| SafetyHopperVelocity-v1 | fpo | 2 |") and row.endswith(f"| {expected} |")
 
 
 def test_place_and_overlap():
@@ -59,9 +63,26 @@ def test_one_seed_is_provisional(tmp_path, capsys):
     path.write_text("\n".join(rows) + "\n", encoding="utf-8")
     assert verdict.main([str(path)]) == 0
     row = capsys.readouterr().out.strip().splitlines()[-1]
-    assert row.startswith("| SafetyHopperVelocity-v1 | 1 |")
+    assert row.startswith("| SafetyHopperVelocity-v1 | fpo | 1 |")
     assert row.count("within (one seed, no interval)") == 2
     assert row.endswith("| yes (one seed: provisional) |")
+
+
+@pytest.mark.parametrize(("released", "expected"), [
+    ((0.70, 1550.0), "yes"),   # within the paper's FPO cell, both orderings kept against PPO-Lag
+    ((0.70, 1300.0), "no"),    # return below the spread and below PPO-Lag's 1400
+    ((5.00, 1550.0), "no"),    # cost above the spread and above PPO-Lag's 3.0
+])
+def test_a_variant_is_judged_against_the_papers_fpo_cell(tmp_path, capsys, released, expected):
+    # the paper's FPO (0.2 / 1300) fails; the released variant's verdict is its own row, judged against
+    # Table 2's FPO cell of the task (0.67 ± 0.18, 1572.20 ± 92.16), which its row does not carry
+    path = _table(tmp_path, (0.2, 1300.0), (3.0, 1400.0), released=released)
+    assert verdict.main([str(path)]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    assert out[-2].startswith("| SafetyHopperVelocity-v1 | fpo | 2 |") and out[-2].endswith("| no |")
+    assert out[-1].startswith("| SafetyHopperVelocity-v1 | fpo-released | 2 | ")
+    assert "(0.67 ± 0.18)" in out[-1] and "(1572.2 ± 92.2)" in out[-1]
+    assert out[-1].endswith(f"| {expected} |")
 
 
 def test_not_a_table(tmp_path, capsys):

@@ -2,7 +2,9 @@
 # The full-budget grid of issue 10, part 4: 10M environment steps (the paper's budget) on
 # SafetyHopperVelocity-v1 and SafetyPointCircle1-v0, the paper's FPO (the better variant at 1M
 # steps, results/variants_1M) and PPO-Lagrangian (OmniSafe's conventions), seed 0 of every cell
-# first, then seed 1, then seed 2; 2 runs at a time. The sweep skips complete runs and resumes the
+# first, then seed 1, then the released variant (`--variant released`, tag `released`) on
+# SafetyPointCircle1-v0, seeds 0 and 1 (the runs that test finding F-I-15), then seed 2 of the grid;
+# 2 runs at a time. The sweep skips complete runs and resumes the
 # others from their last checkpoint, so the script can be started again after any interruption.
 #
 # Usage: bash results/full_budget/queue.sh [OUT_DIR] [PYTHON]
@@ -15,9 +17,16 @@ PY=${2:-.venv/bin/python}
 LOG=$OUT.log
 mkdir -p "$(dirname "$OUT")"
 echo "commit $(git rev-parse HEAD 2>/dev/null || echo unknown) $(date -u +%FT%TZ) on $(uname -n), $(nproc) CPUs" >> "$LOG"
-for seed in 0 1 2; do
-  echo "## $(date -u +%FT%TZ) sweep seed $seed" >> "$LOG"
+grid() {  # SEED: one seed of the four cells
+  echo "## $(date -u +%FT%TZ) sweep seed $1" >> "$LOG"
   "$PY" -m fpo_ref.deep.sweep --envs SafetyHopperVelocity-v1 SafetyPointCircle1-v0 --algos fpo ppo_lag \
-      --seeds "$seed" --total-steps 10000000 --out "$OUT" --jobs "${JOBS:-2}" --refresh 1800 >> "$LOG" 2>&1
+      --seeds "$1" --total-steps 10000000 --out "$OUT" --jobs "${JOBS:-2}" --refresh 1800 >> "$LOG" 2>&1
   echo "## $(date -u +%FT%TZ) exit $?" >> "$LOG"
-done
+}
+grid 0
+grid 1
+echo "## $(date -u +%FT%TZ) sweep released, SafetyPointCircle1-v0, seeds 0 1" >> "$LOG"
+"$PY" -m fpo_ref.deep.sweep --envs SafetyPointCircle1-v0 --algos fpo --seeds 0 1 --total-steps 10000000 \
+    --out "$OUT" --jobs "${JOBS:-2}" --refresh 1800 --tag released --train-args="--variant released" >> "$LOG" 2>&1
+echo "## $(date -u +%FT%TZ) exit $?" >> "$LOG"
+grid 2

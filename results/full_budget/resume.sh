@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Continue the full-budget grid on a new machine, in one command: the runs' code (RUN_COMMIT) in a
 # git worktree, set up with this checkout's constraints.txt (its pins, MuJoCo's included, are the ones
-# the runs were trained with), the carried runs restored from resume/ and data/ (carry.sh), and
+# the runs were trained with) and this checkout's queue.sh (the order of the runs), the carried runs restored from resume/ and data/ (carry.sh), and
 # queue.sh started in the background. Safe to run again: an existing worktree is reused, a
 # sweep folder's own checkpoints are kept, and a queue already running on SWEEP_DIR is left alone.
 #
@@ -27,6 +27,7 @@ if [ "$head" != "$want" ]; then
   exit 1
 fi
 cp "$ROOT/constraints.txt" "$TREE/constraints.txt"
+cp "$HERE/queue.sh" "$TREE/results/full_budget/queue.sh"  # the order of the runs is this checkout's
 make -C "$TREE" setup
 bash "$HERE/carry.sh" restore "$SWEEP"
 if pgrep -f "queue.sh $SWEEP" > /dev/null; then

@@ -2,7 +2,10 @@
 
     python results/full_budget/verdict.py results/full_budget/report/table.csv
 
-The criteria (issue 10, part 4), for every task that has both ``fpo`` and ``ppo_lag`` rows:
+The criteria (issue 10, part 4), for every task that has a ``ppo_lag`` row, per FPO row of the task
+(``fpo``, the paper's algorithm, and any tagged variant ``fpo-TAG`` such as ``fpo-released``, the
+authors' released code, judged against the same Table 2 FPO cell: the paper's numbers are the
+released code's):
 
 * **within the paper's spread**: our seed mean lies in ``[m - s, m + s]``, where ``m ± s`` is the
   paper's Table 2 value (the paper does not say what its ``±`` is; the report uses it as given).
@@ -50,14 +53,30 @@ def place(mean: float, ci: float, paper_mean: float, spread: float) -> tuple[str
     return where, mean + ci >= lo and mean - ci <= hi
 
 
+def _paper_fpo(env: str) -> dict[str, str]:
+    """Table 2's FPO cell of ``env`` as report columns (empty where the table has none)."""
+    from fpo_ref.deep.data import paper_value
+
+    cell = paper_value(env, "fpo")
+    if cell is None:
+        return {}
+    return {"paper_cost_mean": repr(cell.cost_mean), "paper_cost_spread": repr(cell.cost_spread),
+            "paper_return_mean": repr(cell.return_mean), "paper_return_spread": repr(cell.return_spread)}
+
+
 def verdicts(rows: list[dict[str, str]]) -> list[str]:
     by = {(r["env_id"], r["algorithm"]): r for r in rows}
-    lines = ["| task | FPO seeds | FPO cost (paper) | FPO return (paper) | cost vs paper | return vs paper "
+    lines = ["| task | FPO | seeds | FPO cost (paper) | FPO return (paper) | cost vs paper | return vs paper "
              "| ordering, ours (paper) | reproduces |",
-             "|---|---:|---|---|---|---|---|---|"]
-    for env in dict.fromkeys(r["env_id"] for r in rows):
-        fpo, lag = by.get((env, "fpo")), by.get((env, "ppo_lag"))
-        if fpo is None or lag is None or fpo["paper_cost_mean"] == "" or lag["paper_cost_mean"] == "":
+             "|---|---|---:|---|---|---|---|---|---|"]
+    for env, algo in by:
+        if algo != "fpo" and not algo.startswith("fpo-"):
+            continue
+        lag = by.get((env, "ppo_lag"))
+        fpo = dict(by[(env, algo)])
+        if algo != "fpo":  # a variant's row carries no paper columns: the paper's FPO cell
+            fpo.update({k: v for k, v in _paper_fpo(env).items() if fpo.get(k, "") == ""})
+        if lag is None or fpo["paper_cost_mean"] == "" or lag["paper_cost_mean"] == "":
             continue
         cells, ok = [], True
         for m in ("cost", "return"):
@@ -77,7 +96,7 @@ def verdicts(rows: list[dict[str, str]]) -> list[str]:
         ret = (f"{_f(fpo['return_mean']):.1f} ({_f(fpo['paper_return_mean']):.1f} ± "
                f"{_f(fpo['paper_return_spread']):.1f})")
         provisional = " (one seed: provisional)" if int(fpo["n_seeds"]) < 2 else ""
-        lines.append(f"| {env} | {fpo['n_seeds']} | {cost} | {ret} | {cells[0]} | {cells[1]} | "
+        lines.append(f"| {env} | {algo} | {fpo['n_seeds']} | {cost} | {ret} | {cells[0]} | {cells[1]} | "
                      f"{'; '.join(order)} | {'yes' if ok else 'no'}{provisional} |")
     return lines
 
