@@ -55,7 +55,7 @@ def test_save_then_restore_round_trip(tmp_path: Path) -> None:
     for name in ("checkpoint.pt", "config.json", "progress.csv", "train.log", "snapshots/epoch-00001.pt"):
         assert (saved / name).read_bytes() == (part / name).read_bytes(), name
     final = tmp_path / "done" / "TaskA-v1" / "ppo_lag-seed0"
-    for name in ("checkpoint.pt", "config.json", "progress.csv"):
+    for name in ("checkpoint.pt", "config.json", "progress.csv", "snapshots/epoch-00001.pt"):
         assert (final / name).read_bytes() == (full / name).read_bytes(), name
     assert not (tmp_path / "done" / "TaskA-v1" / "fpo-seed0").exists()
 
@@ -66,7 +66,7 @@ def test_save_then_restore_round_trip(tmp_path: Path) -> None:
     assert (back / "checkpoint.pt").read_bytes() == (part / "checkpoint.pt").read_bytes()
     assert (back / "snapshots" / "epoch-00001.pt").exists()
     done_back = fresh / "TaskA-v1" / "ppo_lag-seed0"
-    for name in ("checkpoint.pt", "config.json", "progress.csv"):
+    for name in ("checkpoint.pt", "config.json", "progress.csv", "snapshots/epoch-00001.pt"):
         assert (done_back / name).read_bytes() == (full / name).read_bytes(), name
 
 

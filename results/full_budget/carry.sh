@@ -10,7 +10,8 @@
 # progress.csv, train.log and snapshots/ into results/full_budget/resume/<env>/<run>/. Checkpoints
 # are written atomically and `train --resume` drops progress rows past the checkpoint, so a copy
 # taken while the run trains is consistent. A complete run leaves resume/: `save` puts its final
-# checkpoint.pt, config.json and progress.csv into data/<env>/<run>/ (beside collect.sh's copies),
+# checkpoint.pt, config.json, progress.csv and snapshots/ (the F_phi snapshots, about 25 kB each)
+# into data/<env>/<run>/ (beside collect.sh's copies),
 # which keeps the trained policy and lets the next machine's sweep see the run as complete instead of
 # training it again. `restore` copies a run back, from resume/ (unfinished) and from data/ (complete,
 # where data/ has its checkpoint), only where SWEEP_DIR has no checkpoint for it; the queue then
@@ -43,6 +44,7 @@ case "$MODE" in
         final=$DONE/$name; mkdir -p "$final"
         cp "$ckpt" "$final/checkpoint.pt.tmp" && mv "$final/checkpoint.pt.tmp" "$final/checkpoint.pt"
         cp "$run/config.json" "$run/progress.csv" "$final/"
+        if [ -d "$run/snapshots" ]; then rm -rf "$final/snapshots"; cp -r "$run/snapshots" "$final/"; fi
         rm -rf "$dest"; echo "complete: $name, final checkpoint kept in $DONE"; continue
       fi
       mkdir -p "$dest"
