@@ -1,7 +1,8 @@
 """What the probe scripts under results/ share: a run's saved config, its trained agent, one fresh epoch.
 
-Imported by ``results/variants_1M/probe_region.py``, ``results/full_budget/probe_violation_runs.py``
-and ``results/full_budget/probe_episodes.py`` (each puts ``results/`` on ``sys.path``). It uses only
+Imported by ``results/variants_1M/probe_region.py``, ``results/full_budget/probe_violation_runs.py``,
+``results/full_budget/probe_episodes.py`` and ``results/full_budget/probe_snapshots.py`` (each puts
+``results/`` on ``sys.path``). It uses only
 the package API of the commit the runs were trained at (``52b0121`` for ``results/full_budget``), so
 the probes run under that commit's code.
 """
