@@ -7,9 +7,12 @@ normaliser, multipliers), and plays ``N`` episodes (default 10) from resets seed
 (seeds no training epoch used), once with the policy as it trains (a Gaussian sample per step,
 drawn from a generator seeded 2000) and once with its mean action. Per mode it prints the mean
 episode return and cost (the quantities of Table 2), the mean length, how many episodes ended by
-termination before the time limit, and, on velocity tasks, the mean of the step velocity the cost
-is computed from (``info["cost_velocity"]``), its share of steps above the task's threshold, and
-the means of Gymnasium's reward terms (``info["reward_*"]``) per step.
+termination before the time limit, the share of action components outside the action box (which
+the environment step clips) for the action taken and for the policy's mean, and, on velocity
+tasks, the mean of the step velocity the cost is computed from (``info["cost_velocity"]``), its
+share of steps above the task's threshold, and the means of Gymnasium's reward terms
+(``info["reward_*"]``) per step. The run's line gives the policy's standard deviation per action
+component.
 """
 
 from __future__ import annotations
@@ -34,10 +37,13 @@ def play(run: Path, episodes: int) -> None:
     env = make_env(cfg.run.env)
     agent, ckpt = trained_agent(run, cfg, env.observation_space.shape[0], env.action_space.shape[0])
     low, high = env.action_space.low, env.action_space.high
-    print(f"{run}: epoch {ckpt['epoch']}, {ckpt['env_steps']:,} env steps")
+    std = torch.exp(agent.actor.log_std.detach()).numpy()
+    print(f"{run}: epoch {ckpt['epoch']}, {ckpt['env_steps']:,} env steps; the policy's standard "
+          f"deviation per action component {np.array2string(std, precision=2)} "
+          f"(action box {low.min():g} to {high.max():g})")
     for mode in ("sampled", "mean"):
         gen = torch.Generator().manual_seed(SEED0)
-        rets, costs, lens, falls, vel, over, terms = [], [], [], 0, [], [], {}
+        rets, costs, lens, falls, vel, over, terms, clipped, mean_out = [], [], [], 0, [], [], {}, [], []
         for ep in range(episodes):
             raw, _ = env.reset(seed=SEED0 + ep)
             ret = cost = 0.0
@@ -46,7 +52,10 @@ def play(run: Path, episodes: int) -> None:
                 with torch.no_grad():
                     dist = agent.actor.distribution(agent.observe(raw[None], update=False))
                     act = dist.mean if mode == "mean" else agent.sample(dist, gen)[0]
-                raw, r, term, trunc, info = env.step(np.clip(act.numpy()[0], low, high))
+                a = act.numpy()[0]
+                clipped.append((a < low) | (a > high))
+                mean_out.append((dist.mean.numpy()[0] < low) | (dist.mean.numpy()[0] > high))
+                raw, r, term, trunc, info = env.step(np.clip(a, low, high))
                 ret += float(r)
                 cost += float(info["cost"])
                 n += 1
@@ -68,6 +77,8 @@ def play(run: Path, episodes: int) -> None:
         if vel:
             line += f"; step velocity {np.mean(vel):.3f}, share over threshold {np.mean(over):.4f}"
         print(line)
+        print(f"           action components outside the box (clipped) {np.mean(clipped):.3f}; "
+              f"mean action outside it {np.mean(mean_out):.3f}")
         if terms:
             means = ", ".join(f"{k} {np.mean(v):.3f}" for k, v in sorted(terms.items()))
             print(f"           per step: {means}")
