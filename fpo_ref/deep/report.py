@@ -10,10 +10,10 @@ into ``--out`` (default ``DIR/report``):
 * ``normalised.png``, ``normalised.csv``: Figure 1, every algorithm's cost and return divided by
   PPO's on the same task and averaged over tasks, with 95% intervals;
 * ``curves.png``: Figure 2, episode cost and return against environment steps, one row per task,
-  mean and 95% band over seeds;
+  mean over seeds with its 95% band (3 seeds or more) or each seed's curve (2 seeds);
 * ``diagnostics.png``, ``diagnostics.csv`` (when there are FPO runs): FPO's feasible share, ``β``,
-  ``λ_out`` (the released variant) and the share of violating steps per epoch, mean and 95% band
-  over seeds, and their last-10% means per task and algorithm;
+  ``λ_out`` (the released variant) and the share of violating steps per epoch, drawn as the
+  curves, and their last-10% means per task and algorithm;
 * ``README.md``: what each file is, the command that wrote them, and which runs were used.
 
 The rules (also in ``docs/algorithm.md``, "Experiment reports"):
@@ -372,6 +372,34 @@ def curve_band(runs: Sequence[Run], column: str) -> tuple[np.ndarray, np.ndarray
     return runs[0].env_steps[:n], mean, half
 
 
+#: Fewest seeds for which the figures draw a 95% band. With two seeds the Student t half-width is
+#: t_{0.975, 1} = 12.71 standard errors, a band far wider than the two curves' own spread; the
+#: figures then draw each seed (thin) beside the mean instead.
+MIN_SEEDS_FOR_BAND = 3
+
+
+def plot_group(ax, steps: np.ndarray, data: np.ndarray, color: str, label: str) -> None:
+    """The mean over seeds of ``data`` (``(seeds, epochs)``; NaN left out per epoch) on ``ax``, with
+    its 95% band for :data:`MIN_SEEDS_FOR_BAND` seeds or more, and each seed's own curve below that."""
+    n = data.shape[1]
+    mean, half = np.full(n, np.nan), np.full(n, np.nan)
+    for t in range(n):
+        vals = data[:, t][np.isfinite(data[:, t])]
+        if vals.size:
+            mean[t], half[t] = mean_ci(vals)
+    ax.plot(steps, mean, color=color, lw=1.2, label=f"{label} (n={data.shape[0]})")
+    if data.shape[0] >= MIN_SEEDS_FOR_BAND:
+        ax.fill_between(steps, mean - np.nan_to_num(half), mean + np.nan_to_num(half), color=color,
+                        alpha=0.2, lw=0)
+    elif data.shape[0] > 1:
+        for seed_curve in data:
+            ax.plot(steps, seed_curve, color=color, lw=0.5, alpha=0.45)
+
+
+_FIGURE_RULE = (f"mean over seeds, 95% band with {MIN_SEEDS_FOR_BAND} seeds or more, each seed's curve "
+                "(thin) with two")
+
+
 def plot_curves(runs: Sequence[Run], path: Path) -> None:
     plt = _pyplot()
     envs = _task_order(r.env for r in runs)
@@ -382,18 +410,16 @@ def plot_curves(runs: Sequence[Run], path: Path) -> None:
             group = [r for r in runs if r.env == env and r.label == label and len(r.env_steps)]
             if not group:
                 continue
+            n = min(len(r.env_steps) for r in group)
             for col, column in enumerate(("ep_cost", "ep_return")):
-                steps, mean, half = curve_band(group, column)
-                ax = axes[row, col]
-                ax.plot(steps, mean, color=f"C{i}", lw=1.2, label=f"{label} (n={len(group)})")
-                ax.fill_between(steps, mean - np.nan_to_num(half), mean + np.nan_to_num(half),
-                                color=f"C{i}", alpha=0.2, lw=0)
+                data = np.array([getattr(r, column)[:n] for r in group])
+                plot_group(axes[row, col], group[0].env_steps[:n], data, f"C{i}", label)
         for col, name in enumerate(("episode cost", "episode return")):
             ax = axes[row, col]
             ax.set_title(f"{env}: {name}", fontsize=9)
             ax.set_xlabel("environment steps")
         axes[row, 0].legend(fontsize=7)
-    fig.suptitle("Mean and 95% band over seeds (no smoothing)", fontsize=10)
+    fig.suptitle(f"{_FIGURE_RULE[0].upper()}{_FIGURE_RULE[1:]} (no smoothing)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -440,21 +466,12 @@ def plot_diagnostics(runs: Sequence[Run], path: Path) -> None:
                 data = np.array([r.diagnostics[name][:n] for r in group])
                 if not np.isfinite(data).any():
                     continue
-                mean, half = np.full(n, np.nan), np.full(n, np.nan)
-                for t in range(n):
-                    vals = data[:, t][np.isfinite(data[:, t])]
-                    if vals.size:
-                        mean[t], half[t] = mean_ci(vals)
-                ax = axes[row, col]
-                steps = group[0].env_steps[:n]
-                ax.plot(steps, mean, color=f"C{i}", lw=1.2, label=f"{label} (n={len(group)})")
-                ax.fill_between(steps, mean - np.nan_to_num(half), mean + np.nan_to_num(half),
-                                color=f"C{i}", alpha=0.2, lw=0)
+                plot_group(axes[row, col], group[0].env_steps[:n], data, f"C{i}", label)
         for col, name in enumerate(DIAGNOSTICS):
             axes[row, col].set_title(f"{env}: {name}", fontsize=9)
             axes[row, col].set_xlabel("environment steps")
         axes[row, 0].legend(fontsize=7)
-    fig.suptitle("FPO diagnostics: mean and 95% band over seeds (no smoothing)", fontsize=10)
+    fig.suptitle(f"FPO diagnostics: {_FIGURE_RULE} (no smoothing)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -473,10 +490,11 @@ def _readme(root: Path, command: str, used: Sequence[Run], skipped: Sequence[tup
         "does not say what its ± is) where the paper has the task and algorithm |",
         "| `normalised.png`, `normalised.csv` | Figure 1: each algorithm's seed-mean cost and return divided "
         f"by {BASELINE.upper()}'s on the same task, averaged over tasks, 95% interval over tasks |",
-        "| `curves.png` | Figure 2: episode cost and return per epoch against environment steps, mean and "
-        "95% band over seeds, one row per task |",
+        "| `curves.png` | Figure 2: episode cost and return per epoch against environment steps, "
+        f"{_FIGURE_RULE}, one row per task |",
         "| `diagnostics.png`, `diagnostics.csv` | FPO only: feasible share, beta, lam_out (released variant) "
-        "and share of violating steps per epoch (mean, 95% band over seeds), and their last-10% means |", "",
+        f"and share of violating steps per epoch ({_FIGURE_RULE}), and their last-10% means "
+        "(mean ± 95% over seeds) |", "",
         "Rules: `n` epochs in a run's `progress.csv`, the last `k = max(1, ceil(0.1 n))` of them, the mean "
         "over those with at least one finished episode of the per-epoch mean episode cost and return "
         "(see `docs/algorithm.md`, \"Experiment reports\").", "",

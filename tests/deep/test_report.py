@@ -249,3 +249,35 @@ def test_fpo_diagnostics_last_tenth_and_figure(tmp_path):
             assert float(got[label][name]) == pytest.approx(mean, rel=1e-5)
             assert float(got[label][f"{name}_ci95"]) == pytest.approx(half, rel=1e-5)
     assert (tmp_path / "out" / "diagnostics.png").read_bytes()[:8] == PNG_MAGIC
+
+
+@pytest.mark.parametrize("seeds", [1, 2, 3])
+def test_plot_group_draws_a_band_from_three_seeds_and_the_seeds_below(seeds):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = np.arange(1, 6) * 1000.0
+    data = np.array([[1.0, 2.0, np.nan, 4.0, 5.0],
+                     [3.0, 2.0, 6.0, 2.0, 1.0],
+                     [2.0, 5.0, 3.0, 0.0, 3.0]])[:seeds]
+    fig, ax = plt.subplots()
+    report.plot_group(ax, steps, data, "C0", "fpo")
+    mean_line = ax.lines[0]
+    # the mean over the seeds that have the epoch (NaN left out), by hand
+    expect = np.array([np.mean(c[np.isfinite(c)]) if np.isfinite(c).any() else np.nan for c in data.T])
+    np.testing.assert_allclose(mean_line.get_ydata(), expect, rtol=REL)
+    assert mean_line.get_label() == f"fpo (n={seeds})"
+    if seeds >= report.MIN_SEEDS_FOR_BAND:
+        assert len(ax.lines) == 1 and len(ax.collections) == 1  # the band
+        verts = ax.collections[0].get_paths()[0].vertices[:, 1]
+        sd = np.std(data[:, 0], ddof=1)
+        half = T975[seeds - 1] * sd / math.sqrt(seeds)
+        assert np.isclose(verts, expect[0] + half, rtol=1e-6).any()
+    elif seeds == 2:
+        assert len(ax.lines) == 3 and not ax.collections  # the mean and each seed, no band
+        np.testing.assert_array_equal(ax.lines[1].get_ydata(), data[0])
+    else:
+        assert len(ax.lines) == 1 and not ax.collections
+    plt.close(fig)
