@@ -28,10 +28,6 @@ from probe_common import fresh_epoch
 #: Steps looked ahead for "safe ahead": 20 steps is where gamma_c^t falls under 0.36 (gamma_c 0.95),
 #: so a state with no violation in that window has a CDF under about 0.36 whatever comes later.
 SAFE_AHEAD = 20
-#: How closely the recorded raw observations, normalised by the final normaliser, must give the
-#: rollout's own normalised observations: the normaliser moves by one epoch in 10M steps during the
-#: probe epoch (relative change about 20k / 10M in its statistics), far below this.
-RECONSTRUCT_TOL = 1e-2
 
 
 def _corr(a: np.ndarray, b: np.ndarray) -> float:
@@ -43,12 +39,15 @@ def _epoch_with_raw(run: Path):
     from fpo_ref.deep.agent import Agent
 
     recorded: list[np.ndarray] = []
+    returned: list[torch.Tensor] = []
     original = Agent.observe
 
     def observe(self, raw, update=True):
+        out = original(self, raw, update)
         if update:  # the steps' observations; the bootstrap of a finished episode is not updated
             recorded.append(np.array(raw, dtype=np.float64, copy=True))
-        return original(self, raw, update)
+            returned.append(out.clone())
+        return out
 
     Agent.observe = observe
     try:
@@ -58,13 +57,10 @@ def _epoch_with_raw(run: Path):
     horizon = ro.cost.shape[0]
     if len(recorded) < horizon:
         raise RuntimeError(f"recorded {len(recorded)} observation batches for a {horizon}-step epoch")
-    raw = np.stack(recorded[:horizon])
-    with torch.no_grad():
-        again = agent.observe(raw.reshape(-1, raw.shape[-1]), update=False).numpy()
-    err = float(np.abs(again - ro.obs.reshape(-1, raw.shape[-1]).numpy()).max())
-    if err > RECONSTRUCT_TOL:
-        raise RuntimeError(f"recorded observations do not give the rollout's (max error {err:.2e})")
-    return cfg, agent, ro, stats, raw
+    # the recorded batches are the rollout's steps, in order: their normalised form is ro.obs exactly
+    if not torch.equal(torch.stack(returned[:horizon]), ro.obs):
+        raise RuntimeError("the recorded observations are not the rollout's steps")
+    return cfg, agent, ro, stats, np.stack(recorded[:horizon])
 
 
 def probe(run: Path) -> None:
