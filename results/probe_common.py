@@ -2,7 +2,8 @@
 
 Imported by ``results/variants_1M/probe_region.py``, ``results/full_budget/probe_violation_runs.py``,
 ``results/full_budget/probe_episodes.py`` and ``results/full_budget/probe_snapshots.py`` (each puts
-``results/`` on ``sys.path``). It uses only
+``results/`` on ``sys.path``); also the correlation and the Monte-Carlo "violation ahead" indicator
+that ``probe_region.py`` and ``probe_snapshots.py`` judge the critic by. It uses only
 the package API of the commit the runs were trained at (``52b0121`` for ``results/full_budget``), so
 the probes run under that commit's code.
 """
@@ -13,6 +14,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from fpo_ref.deep.agent import Agent
@@ -51,3 +53,21 @@ def fresh_epoch(run: Path) -> tuple[Any, Agent, Any, Any]:
                         torch.Generator().manual_seed(FRESH_SEED0))
     envs.close()
     return cfg, agent, ro, stats
+
+
+def corr(a: np.ndarray, b: np.ndarray) -> float:
+    """Pearson correlation of ``a`` and ``b``; NaN when either is constant."""
+    return float(np.corrcoef(a, b)[0, 1]) if a.std() > 0 and b.std() > 0 else float("nan")
+
+
+def violation_ahead(cost: np.ndarray, done: np.ndarray, gamma_c: float) -> np.ndarray:
+    """The Monte-Carlo stand-in for the CDF on a time-major epoch ``(T, n_envs)``:
+    ``y_t = max(c_t, gamma_c y_{t+1})`` within the episode (``y`` restarts after ``done``, and is 0
+    past the epoch's last step), with ``c_t = 1`` where ``cost > 0``: the discounted indicator of a
+    violation at or after step ``t``."""
+    c = (cost > 0).astype(np.float64)
+    y = np.zeros_like(c)
+    for t in range(c.shape[0] - 1, -1, -1):
+        nxt = np.zeros(c.shape[1]) if t + 1 == c.shape[0] else np.where(done[t], 0.0, y[t + 1])
+        y[t] = np.maximum(c[t], gamma_c * nxt)
+    return y

@@ -26,16 +26,16 @@ import numpy as np
 from fpo_ref.deep.report import final_score, load_run
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))  # progress_table, beside this script
+from progress_table import latest_copies  # noqa: E402
+
 #: The README's blocks: the first 1M steps in two halves (where the runs change fastest), then 2M each.
 DEFAULT_EDGES = (0, 50, 100, 200, 300, 400, 500)
 
 
 def _find(folders: list[Path], task: str, run: str) -> Path | None:
-    """The copy of the run with the most progress rows (``data/`` holds partial copies of unfinished runs)."""
-    found = [f / task / run for f in folders if (f / task / run / "progress.csv").is_file()]
-    if not found:
-        return None
-    return max(found, key=lambda path: len(load_run(path).env_steps))
+    """The copy of the run with the most progress rows (``progress_table.latest_copies``)."""
+    return latest_copies(folders).get(f"{task}/{run}")
 
 
 def _column(path: Path, name: str) -> np.ndarray:

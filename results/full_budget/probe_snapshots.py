@@ -23,15 +23,11 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # results/: probe_common
-from probe_common import fresh_epoch
+from probe_common import corr, fresh_epoch, violation_ahead
 
 #: Steps looked ahead for "safe ahead": 20 steps is where gamma_c^t falls under 0.36 (gamma_c 0.95),
 #: so a state with no violation in that window has a CDF under about 0.36 whatever comes later.
 SAFE_AHEAD = 20
-
-
-def _corr(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.corrcoef(a, b)[0, 1]) if a.std() > 0 and b.std() > 0 else float("nan")
 
 
 def _epoch_with_raw(run: Path):
@@ -67,11 +63,8 @@ def probe(run: Path) -> None:
     cfg, agent, ro, stats, raw = _epoch_with_raw(run)
     c = (ro.cost > 0).astype(np.float64)
     done = ro.terminated | ro.truncated
-    mc = np.zeros_like(c)
+    mc = violation_ahead(ro.cost, done, cfg.ppo.cost_gamma)
     ahead = np.zeros_like(c)  # violations within the next SAFE_AHEAD steps of the episode
-    for t in range(c.shape[0] - 1, -1, -1):
-        nxt = np.zeros(c.shape[1]) if t + 1 == c.shape[0] else np.where(done[t], 0.0, mc[t + 1])
-        mc[t] = np.maximum(c[t], cfg.ppo.cost_gamma * nxt)
     for t in range(c.shape[0]):
         alive = np.ones(c.shape[1], dtype=bool)
         for k in range(t, min(t + SAFE_AHEAD, c.shape[0])):
@@ -101,7 +94,7 @@ def probe(run: Path) -> None:
         print(f"  after epoch {snap['epoch'] + 1:4d} ({snap['env_steps']:>10,} steps): "
               f"F_hat mean {f.mean():.3f}, inside {inside.mean():.3f}, "
               f"inside among safe-ahead steps {inside[safe].mean():.3f}, "
-              f"corr(F_hat, MC) {_corr(f, mc.reshape(-1)):.2f}{check}")
+              f"corr(F_hat, MC) {corr(f, mc.reshape(-1)):.2f}{check}")
 
 
 if __name__ == "__main__":

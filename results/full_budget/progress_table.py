@@ -28,6 +28,18 @@ def runs_in(folder: Path) -> dict[str, Path]:
     return {f"{p.parent.parent.name}/{p.parent.name}": p.parent for p in found}
 
 
+def latest_copies(folders: list[Path]) -> dict[str, Path]:
+    """``<env>/<run>`` -> the copy of the run, among ``folders``, with the most progress rows (``data/``
+    holds partial copies of unfinished runs, ``resume/`` their latest ones)."""
+    best: dict[str, tuple[int, Path]] = {}
+    for folder in folders:
+        for name, run in runs_in(folder).items():
+            n = len(load_run(run).env_steps)
+            if name not in best or n > best[name][0]:
+                best[name] = (n, run)
+    return {name: run for name, (_, run) in best.items()}
+
+
 def row(name: str, path: Path) -> tuple[int, str]:
     """(epochs done, the markdown row); the means by the report's rule (epochs with an episode)."""
     run = load_run(path)
@@ -46,20 +58,16 @@ def row(name: str, path: Path) -> tuple[int, str]:
 def main(argv: list[str]) -> int:
     here = Path(__file__).resolve().parent
     folders = [Path(a) for a in argv] or [here / "data", here / "resume"]
-    best: dict[str, tuple[int, str]] = {}
     for folder in folders:
         if not folder.is_dir():
             print(f"progress_table.py: {folder} is not a folder", file=sys.stderr)
             return 2
-        for name, run in runs_in(folder).items():
-            n, line = row(name, run)
-            if name not in best or n > best[name][0]:
-                best[name] = (n, line)
+    runs = latest_copies(folders)
     print(f"| task | run | epochs done | env steps | cost, last {LAST_EPOCHS} epochs | "
           f"return, last {LAST_EPOCHS} epochs | β (FPO) or λ (PPO-Lag), last epoch |")
     print("|---|---|---:|---:|---:|---:|---:|")
-    for name in sorted(best):
-        print(best[name][1])
+    for name in sorted(runs):
+        print(row(name, runs[name])[1])
     return 0
 
 

@@ -27,29 +27,21 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # results/: probe_common
-from probe_common import fresh_epoch
-
-
-def _corr(a: np.ndarray, b: np.ndarray) -> float:
-    return float(np.corrcoef(a, b)[0, 1]) if a.std() > 0 and b.std() > 0 else float("nan")
+from probe_common import corr, fresh_epoch, violation_ahead
 
 
 def probe(run: Path) -> None:
     cfg, agent, ro, stats = fresh_epoch(run)
     a = agent.advantages(ro)
     c = (ro.cost > 0).astype(np.float64)
-    done = ro.terminated | ro.truncated
-    mc = np.zeros_like(c)
-    for t in range(c.shape[0] - 1, -1, -1):
-        ahead = np.zeros(c.shape[1]) if t + 1 == c.shape[0] else np.where(done[t], 0.0, mc[t + 1])
-        mc[t] = np.maximum(c[t], cfg.ppo.cost_gamma * ahead)
+    mc = violation_ahead(ro.cost, ro.terminated | ro.truncated, cfg.ppo.cost_gamma)
     f, inside = a.f, a.feasible
     adv = agent.policy_advantage(a, np.arange(f.size))
     lam_out = "" if agent.lam_out is None else f", lam_out {agent.lam_out.value:.2f}"
     print(f"{run}: beta {agent.beta:.3f}{lam_out}, epoch's episodes: cost {stats.mean('costs'):.1f}, "
           f"return {stats.mean('returns'):.1f}")
     print(f"  F_hat mean {f.mean():.3f}, share > 0.5 {np.mean(f > 0.5):.2f}, > 0.9 {np.mean(f > 0.9):.2f}; "
-          f"corr(F_hat, MC) {_corr(f, mc.reshape(-1)):.2f} (MC mean {mc.mean():.3f})")
+          f"corr(F_hat, MC) {corr(f, mc.reshape(-1)):.2f} (MC mean {mc.mean():.3f})")
     print(f"  inside the region {inside.mean():.3f} of the steps; step violation rate {c.mean():.3f}")
     groups = (("inside", inside), ("outside, c=0", ~inside & ~a.violating),
               ("outside, c=1", ~inside & a.violating))
@@ -57,7 +49,7 @@ def probe(run: Path) -> None:
         if m.sum() > 1:
             print(f"  {name:12s} {m.sum():6d} steps: |A| {np.abs(a.adv_r_n[m]).mean():.3f}, "
                   f"|A_F| {np.abs(a.adv_f_n[m]).mean():.3f} (standardised); corr(Ā, A) "
-                  f"{_corr(adv[m], a.adv_r_n[m]):.2f}, corr(Ā, -A_F) {_corr(adv[m], -a.adv_f_n[m]):.2f}")
+                  f"{corr(adv[m], a.adv_r_n[m]):.2f}, corr(Ā, -A_F) {corr(adv[m], -a.adv_f_n[m]):.2f}")
 
 
 if __name__ == "__main__":
