@@ -11,7 +11,12 @@ step starts (within its episode segment, to the batch end).
 
 At a violating step Eq. (15)'s trace is cut (``cdf_gae``), so ``A_F = 1 − F̂(x_t)`` there: a
 function of the state, the same whether the violation lasts one step or a hundred. The CDF counts
-the first violation only; a task's episode cost counts every violating step.
+the first violation only; a task's episode cost counts every violating step. For a run with the
+release's recovery critic (``--recovery-critic true``) it also prints the recovery advantage
+``A_RC`` (the CDF of ``1 - c``, Eq. 15 with the roles of the two indicators swapped) at violating
+steps. At violating steps it prints the correlation of ``A_F`` (and of ``A_RC``) with the number
+of violating steps still ahead, the quantity the episode cost charges and a signal that ranks
+actions at a violating step would follow (NaN where the advantage is constant there).
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # results/: probe_common
-from probe_common import fresh_epoch, run_config
+from probe_common import corr, fresh_epoch, run_config
 
 
 def violation_runs(c: np.ndarray, done: np.ndarray) -> np.ndarray:
@@ -65,6 +70,11 @@ def probe(run: Path) -> None:
     print(f"  run of consecutive violating steps from a violating step: mean {runs[c].mean():.1f}, "
           f"median {np.median(runs[c]):.0f}; {int(starts.sum())} runs begin in the epoch, "
           f"mean length {runs[starts].mean():.1f}")
+    print(f"  at violating steps: corr(A_F, violating steps still ahead) {corr(adv_f[c], runs[c]):.2f}")
+    if getattr(a, "adv_rc", None) is not None:  # the release's recovery critic
+        adv_rc = np.asarray(a.adv_rc).reshape(c.shape)
+        print(f"  recovery advantage A_RC at violating steps: mean {adv_rc[c].mean():.4f}, std "
+              f"{adv_rc[c].std():.4f}; corr(A_RC, violating steps still ahead) {corr(adv_rc[c], runs[c]):.2f}")
 
 
 if __name__ == "__main__":
