@@ -154,8 +154,8 @@ class FPOConfig:
                           "value function; the Sec. 4.2 comparison)")
     variant: str = _f("paper", "which FPO: paper (Sec. 4.4 as printed, sign-corrected) or released (the "
                       "authors' released code, shared/notes/released_fpo.md): a preset of the switches "
-                      "below that are not given, and of --cost-gamma; docs/algorithm.md compares them (released "
-                      "was the safer on the navigation tasks tried)")
+                      "below that are not given, and of --cost-gamma; docs/algorithm.md compares them "
+                      "(released was the safer on the navigation tasks tried)")
     clip_f_target: bool | None = _f(None, "clip the CDF regression target to [0, 1] (Sec. 4.2; paper: true, "
                                     "released: false)")
     f_output: str | None = _f(None, "output of the feasibility critic: sigmoid, in (0, 1) (paper), or "

@@ -74,7 +74,8 @@ def probe(run: Path) -> None:
     if getattr(a, "adv_rc", None) is not None:  # the release's recovery critic
         adv_rc = np.asarray(a.adv_rc).reshape(c.shape)
         print(f"  recovery advantage A_RC at violating steps: mean {adv_rc[c].mean():.4f}, std "
-              f"{adv_rc[c].std():.4f}; corr(A_RC, violating steps still ahead) {corr(adv_rc[c], runs[c]):.2f}")
+              f"{adv_rc[c].std():.4f}; corr(A_RC, violating steps still ahead) "
+              f"{corr(adv_rc[c], runs[c]):.2f}")
 
 
 if __name__ == "__main__":
