@@ -11,12 +11,12 @@ step starts (within its episode segment, to the batch end).
 
 At a violating step Eq. (15)'s trace is cut (``cdf_gae``), so ``A_F = 1 − F̂(x_t)`` there: a
 function of the state, the same whether the violation lasts one step or a hundred. The CDF counts
-the first violation only; a task's episode cost counts every violating step. For a run with the
-release's recovery critic (``--recovery-critic true``) it also prints the recovery advantage
-``A_RC`` (the CDF of ``1 - c``, Eq. 15 with the roles of the two indicators swapped) at violating
-steps. At violating steps it prints the correlation of ``A_F`` (and of ``A_RC``) with the number
-of violating steps still ahead, the quantity the episode cost charges and a signal that ranks
-actions at a violating step would follow (NaN where the advantage is constant there).
+the first violation only; a task's episode cost counts every violating step.
+
+At violating steps it also prints the correlation of ``A_F`` with the number of violating steps
+still ahead (what the episode cost charges; NaN where ``A_F`` is constant), and, for a run with the
+release's recovery critic (``--recovery-critic true``), the recovery advantage ``A_RC`` there (the
+CDF of ``1 - c``) with the same correlation.
 """
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ def probe(run: Path) -> None:
           f"median {np.median(runs[c]):.0f}; {int(starts.sum())} runs begin in the epoch, "
           f"mean length {runs[starts].mean():.1f}")
     print(f"  at violating steps: corr(A_F, violating steps still ahead) {corr(adv_f[c], runs[c]):.2f}")
-    if getattr(a, "adv_rc", None) is not None:  # the release's recovery critic
+    if agent.rc is not None:  # the release's recovery critic
         adv_rc = np.asarray(a.adv_rc).reshape(c.shape)
         print(f"  recovery advantage A_RC at violating steps: mean {adv_rc[c].mean():.4f}, std "
               f"{adv_rc[c].std():.4f}; corr(A_RC, violating steps still ahead) "
