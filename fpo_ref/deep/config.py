@@ -96,6 +96,9 @@ class RunConfig:
     checkpoint_every: int = _f(1, "write a checkpoint every this many epochs (and at the end)")
     torch_threads: int = _f(1, "torch intra-op threads")
     progress: bool = _f(True, "print a progress line while training")
+    vector_env: str = _f("gymnasium", "the vector env: native (fpo-ref's batched env, fpo_ref/deep/envs/"
+                         "vector.py) or gymnasium (Gymnasium's SyncVectorEnv over gymnasium.make, for "
+                         "debugging and fidelity checks); both give the same floats")
 
 
 @dataclass(frozen=True)
@@ -396,11 +399,14 @@ def resolve(cfg: Config) -> Config:
     _check_conventions(cfg)
     run, ppo, lag, fpo = cfg.run, cfg.ppo, cfg.lagrange, cfg.fpo
     from fpo_ref.deep.envs import known_env_ids  # local: keeps config importable without MuJoCo
+    from fpo_ref.deep.envs.vector import VECTOR_ENV_KINDS
 
     if run.env not in known_env_ids():
         raise ConfigError(f"unknown env {run.env!r}; known ids: {', '.join(known_env_ids())}")
     if run.algo not in ALGOS:
         raise ConfigError(f"algo must be one of {', '.join(ALGOS)}, got {run.algo!r}")
+    if run.vector_env not in VECTOR_ENV_KINDS:
+        raise ConfigError(f"--vector-env must be one of {', '.join(VECTOR_ENV_KINDS)}, got {run.vector_env!r}")
     if fpo.variant not in VARIANTS:
         raise ConfigError(f"--variant must be one of {', '.join(VARIANTS)}, got {fpo.variant!r}")
     if run.algo != "fpo" and fpo.variant != "paper":

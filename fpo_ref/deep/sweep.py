@@ -23,7 +23,8 @@ appended to ``RUN/train.log``.
 State of a run folder, decided before anything is started (:func:`inspect_run`):
 
 * ``config.json`` (and the checkpoint's copy of the config) is compared with the resolved config
-  the sweep asks for, every field except ``run.progress`` and ``run.run_dir`` (:data:`IGNORED_FIELDS`).
+  the sweep asks for, every field except ``run.progress``, ``run.run_dir`` and ``run.vector_env``
+  (:data:`IGNORED_FIELDS`; both vector envs give the same floats).
   Any difference is an error: the sweep lists the differences and starts nothing, so results of two
   configurations are never mixed;
 * *fresh*: no ``checkpoint.pt`` (the folder is missing, or a run died before its first checkpoint);
@@ -100,7 +101,7 @@ STOP_NAME = ".sweep.stop"
 #: Config fields that do not change a run's results and may differ between a folder and the sweep:
 #: what is printed, and the folder's own path (a run trained as ``runs/...`` from another directory
 #: is the same run; ``train --resume`` continues it where it is).
-IGNORED_FIELDS = frozenset({("run", "progress"), ("run", "run_dir")})
+IGNORED_FIELDS = frozenset({("run", "progress"), ("run", "run_dir"), ("run", "vector_env")})
 #: Train flags the sweep sets itself; passing them through would contradict the run folder's name.
 RESERVED_FLAGS = frozenset({"--env", "--algo", "--seed", "--total-steps", "--run-dir", "--resume"})
 #: Seconds a train process has to exit after SIGINT before it is killed.

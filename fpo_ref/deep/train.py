@@ -56,16 +56,15 @@ CSV_FIELDS = (
 )
 
 
-def make_vector_env(env_id: str, num_envs: int):
-    """A synchronous vector env with same-step autoreset (final obs and info in ``info``)."""
-    import gymnasium as gym
+def make_vector_env(env_id: str, num_envs: int, kind: str = "native"):
+    """The training vector env, same-step autoreset (final obs and info in ``info``).
 
-    from fpo_ref.deep.envs import make_env
+    ``kind``: ``"native"`` (the batched env of ``fpo_ref.deep.envs.vector``) or ``"gymnasium"``
+    (``SyncVectorEnv`` over ``gymnasium.make``); both give the same floats.
+    """
+    from fpo_ref.deep.envs.vector import make_training_vec_env
 
-    return gym.vector.SyncVectorEnv(
-        [lambda: make_env(env_id) for _ in range(num_envs)],
-        autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,
-    )
+    return make_training_vec_env(env_id, num_envs, kind)
 
 
 def _epoch_seeds(seed: int, epoch: int, num_envs: int) -> list[int]:
@@ -134,7 +133,7 @@ def train(cfg: Config, resume: bool = False, out=sys.stdout) -> Path:
     # Seed and environments.
     generator = torch.Generator().manual_seed(run.seed)
     rng = np.random.default_rng(run.seed)
-    envs = make_vector_env(run.env, run.num_envs)
+    envs = make_vector_env(run.env, run.num_envs, run.vector_env)
     obs_dim = envs.single_observation_space.shape[0]
     act_dim = envs.single_action_space.shape[0]
     agent = Agent(obs_dim, act_dim, cfg, generator)

@@ -135,12 +135,28 @@ def make_env(env_id: str, **kwargs: Any) -> gymnasium.Env:
 
 def make_vec_env(env_id: str, num_envs: int, *, vectorization_mode: str = "sync",
                  vector_kwargs: dict[str, Any] | None = None, **kwargs: Any) -> gymnasium.vector.VectorEnv:
-    """``gymnasium.make_vec`` of a known task (``info["cost"]`` arrives per env with its ``_cost`` mask).
+    """A vector env of a known task (``info["cost"]`` arrives per env with its ``_cost`` mask).
 
-    ``vector_kwargs`` go to the vector env (e.g. ``{"autoreset_mode": gymnasium.vector.AutoresetMode.
-    SAME_STEP}``), ``kwargs`` to each ``gymnasium.make``. Unknown ids raise ``UnknownEnvError``.
+    ``vectorization_mode="native"`` (default): fpo-ref's batched env (``fpo_ref.deep.envs.vector``),
+    which autoreset on the same step; it takes ``max_episode_steps`` as its only keyword, and
+    ``vector_kwargs`` may only ask for that autoreset mode. ``"sync"`` / ``"async"``: ``gymnasium.
+    make_vec``, where ``vector_kwargs`` go to the vector env (e.g. ``{"autoreset_mode": gymnasium.
+    vector.AutoresetMode.SAME_STEP}``) and ``kwargs`` to each ``gymnasium.make``. Unknown ids raise
+    ``UnknownEnvError``.
     """
     task_spec(env_id)
     register_tasks()
+    if vectorization_mode == "native":
+        from fpo_ref.deep.envs.vector import make_native_vec_env
+
+        extra = set(kwargs) - {"max_episode_steps"}
+        if extra:
+            raise ValueError(f"the native vector env takes only max_episode_steps, got {sorted(extra)}; "
+                             "use vectorization_mode='sync' for other gymnasium.make options")
+        mode = (vector_kwargs or {}).get("autoreset_mode", gymnasium.vector.AutoresetMode.SAME_STEP)
+        if set(vector_kwargs or {}) - {"autoreset_mode"} or mode != gymnasium.vector.AutoresetMode.SAME_STEP:
+            raise ValueError(f"the native vector env autoresets on the same step and takes no other "
+                             f"vector_kwargs, got {vector_kwargs!r}; use vectorization_mode='sync'")
+        return make_native_vec_env(env_id, num_envs, max_episode_steps=kwargs.get("max_episode_steps"))
     return gymnasium.make_vec(gymnasium.registry[env_id], num_envs=num_envs,
                               vectorization_mode=vectorization_mode, vector_kwargs=vector_kwargs, **kwargs)
