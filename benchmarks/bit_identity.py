@@ -162,7 +162,8 @@ def main() -> int:
     p.add_argument("--keep", type=Path, default=None, help="keep the run folders here")
     args = p.parse_args()
     tree, commit = worktree(args.base, args.tree)
-    here = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True).stdout
+    here = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True,
+                          text=True).stdout
     dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
                            capture_output=True, text=True).stdout.strip()
     print(f"# bit identity: this checkout ({here.strip()[:12]}{' + uncommitted changes' if dirty else ''}) "

@@ -23,8 +23,11 @@ separate are measured alone on the epoch's own data and subtracted:
   timed alone on a copy of the agent (median of ``--repeats``) and multiplied by the number of
   times the update ran it; "update, other" is the rest of the update's measured total.
 
-Times are seconds per epoch; shares are of the profiled epoch's total. One process, one torch
-thread, as training runs. Figures depend on the machine and its load: print both with the result.
+Times are seconds per epoch, of this process's CPU time by default (``--clock wall`` for wall-clock
+seconds); shares are of the profiled epoch's total. One process, one torch thread, as training runs.
+A part measured alone can cost a little more or less than inside the loop (caches, the machine's other
+load), so a remainder ("update: other", "rollout bookkeeping") can come out slightly negative.
+Figures depend on the machine and its load: the output prints both.
 """
 
 from __future__ import annotations
@@ -54,6 +57,10 @@ from fpo_ref.deep.envs import make_env, task_spec
 from fpo_ref.deep.rollout import collect
 from fpo_ref.deep.train import CSV_FIELDS, _agent_state, _epoch_seeds, _ProgressCSV, make_vector_env
 
+#: The clock of every measurement: this process's CPU time (default; robust to other processes on the
+#: machine, and equal to wall time for a single-threaded process with a core to itself) or wall time.
+clock = time.process_time
+
 TASKS = ("SafetyHopperVelocity-v1", "SafetyAntVelocity-v1", "SafetyHumanoidVelocity-v1",
          "SafetyPointGoal1-v0", "SafetyPointCircle1-v0", "SafetyCarGoal1-v0")
 
@@ -71,15 +78,15 @@ class TimedEnv:
         return getattr(self.envs, name)
 
     def reset(self, **kwargs):
-        t0 = time.perf_counter()
+        t0 = clock()
         out = self.envs.reset(**kwargs)
-        self.reset_time += time.perf_counter() - t0
+        self.reset_time += clock() - t0
         return out
 
     def step(self, actions):
-        t0 = time.perf_counter()
+        t0 = clock()
         out = self.envs.step(actions)
-        self.step_time += time.perf_counter() - t0
+        self.step_time += clock() - t0
         self.actions.append(np.array(actions, copy=True))
         self.dones.append(np.logical_or(out[2], out[3]))
         return out
@@ -102,17 +109,18 @@ def physics_time(env_id: str, actions: list[np.ndarray], dones: list[np.ndarray]
     worlds, skip = _worlds(env_id, n, seeds)
     total = 0.0
     for act, done in zip(actions, dones, strict=True):
-        t0 = time.perf_counter()
+        t0 = clock()
         for i, (_, m, d) in enumerate(worlds):
             d.ctrl[:] = act[i]
             mujoco.mj_step(m, d, skip)
-        total += time.perf_counter() - t0
+        total += clock() - t0
         for i in np.flatnonzero(done):
             worlds[i][0].reset()
     return total
 
 
-def single_env_time(env_id: str, actions: list[np.ndarray], dones: list[np.ndarray], seeds: list[int]) -> float:
+def single_env_time(env_id: str, actions: list[np.ndarray], dones: list[np.ndarray],
+                    seeds: list[int]) -> float:
     """Seconds of the single Gymnasium envs' ``step`` (all wrappers) on the epoch's actions, env by env."""
     n = actions[0].shape[0]
     envs = [make_env(env_id) for _ in range(n)]
@@ -120,9 +128,9 @@ def single_env_time(env_id: str, actions: list[np.ndarray], dones: list[np.ndarr
         env.reset(seed=seeds[i])
     total = 0.0
     for act in actions:
-        t0 = time.perf_counter()
+        t0 = clock()
         out = [env.step(act[i]) for i, env in enumerate(envs)]
-        total += time.perf_counter() - t0
+        total += clock() - t0
         for env, (_, _, term, trunc, _) in zip(envs, out, strict=True):
             if term or trunc:
                 env.reset()
@@ -137,19 +145,19 @@ def inference_time(agent: Agent, obs: torch.Tensor) -> float:
     with torch.no_grad():
         for t in range(obs.shape[0]):
             x = obs[t]
-            t0 = time.perf_counter()
+            t0 = clock()
             agent.actor.mean(x)
             agent.critics(x)
-            total += time.perf_counter() - t0
+            total += clock() - t0
     return total
 
 
 def _median_time(fn, repeats: int) -> float:
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
     return statistics.median(times)
 
 
@@ -182,7 +190,8 @@ def update_parts(agent: Agent, rollout, adv, metrics: dict, repeats: int) -> dic
         dist = a.actor.distribution(obs[ti])
         ratio = torch.exp(dist.log_prob(act[ti]).sum(-1) - logp_old[ti])
         adv_bar = torch.as_tensor(a.policy_advantage(adv, idx), dtype=torch.float32)
-        loss = core.clipped_policy_loss(ratio, adv_bar, ppo.clip) - ppo.entropy_coef * dist.entropy().sum(-1).mean()
+        bonus = ppo.entropy_coef * dist.entropy().sum(-1).mean()
+        loss = core.clipped_policy_loss(ratio, adv_bar, ppo.clip) - bonus
         a.opt_actor.zero_grad()
         loss.backward()
         nn.utils.clip_grad_norm_(a.actor.parameters(), ppo.max_grad_norm)
@@ -207,7 +216,8 @@ def update_parts(agent: Agent, rollout, adv, metrics: dict, repeats: int) -> dic
         parts["update: recovery critic steps"] = minibatches * _median_time(critic_step(
             a.rc, a.opt_rc, lambda out: core.feasibility_loss(out, rc[ti], adv_rc[ti])), repeats)
     t_adv = _median_time(lambda: a.policy_advantage(adv, idx), repeats)
-    parts["update: actor steps (without the advantage)"] = minibatches * (_median_time(actor_step, repeats) - t_adv)
+    t_actor = _median_time(actor_step, repeats) - t_adv
+    parts["update: actor steps (without the advantage)"] = minibatches * t_actor
     parts["update: policy advantage per minibatch"] = minibatches * t_adv
     parts["update: KL passes"] = passes * _median_time(kl_pass, repeats)
     return parts
@@ -222,13 +232,14 @@ def profile(env_id: str, algo: str, vector_env: str, warmup: int, repeats: int) 
         extra = {"vector_env": vector_env} if native_aware else {}
         cfg = resolve(Config(run=RunConfig(env=env_id, algo=algo, run_dir=tmp, progress=False, **extra)))
         run = cfg.run
-        t0 = time.perf_counter()
+        t0 = clock()
         generator = torch.Generator().manual_seed(run.seed)
         rng = np.random.default_rng(run.seed)
         envs = TimedEnv(make_vector_env(env_id, run.num_envs, vector_env) if native_aware
                         else make_vector_env(env_id, run.num_envs))
-        agent = Agent(envs.single_observation_space.shape[0], envs.single_action_space.shape[0], cfg, generator)
-        startup = time.perf_counter() - t0
+        obs_dim, act_dim = envs.single_observation_space.shape[0], envs.single_action_space.shape[0]
+        agent = Agent(obs_dim, act_dim, cfg, generator)
+        startup = clock() - t0
         horizon = run.steps_per_epoch // run.num_envs
         progress_csv = _ProgressCSV(Path(tmp) / "progress.csv", 0)
         from torch.utils.tensorboard import SummaryWriter
@@ -238,27 +249,27 @@ def profile(env_id: str, algo: str, vector_env: str, warmup: int, repeats: int) 
             seeds = _epoch_seeds(run.seed, epoch, run.num_envs)
             envs.step_time = envs.reset_time = 0.0
             envs.actions, envs.dones = [], []
-            t_start = time.perf_counter()
+            t_start = clock()
             rollout, stats = collect(envs, agent, horizon, seeds, generator)
-            t_collect = time.perf_counter()
+            t_collect = clock()
             agent.update_multiplier(stats.mean("costs"), stats.costs)
             adv = agent.advantages(rollout)
-            t_adv = time.perf_counter()
+            t_adv = clock()
             snapshot = copy.deepcopy(agent) if epoch == warmup else None
             metrics = agent.update(rollout, adv, rng)
-            t_update = time.perf_counter()
+            t_update = clock()
             row = {"epoch": epoch, "env_steps": 0, "episodes": len(stats.returns), "ep_return": 0.0,
                    "ep_cost": 0.0, "ep_length": 0.0, "actor_lr": 0.0, "time": 0.0, "sps": 0.0, **metrics}
             progress_csv.append(row)
             for key in CSV_FIELDS[1:]:
                 writer.add_scalar(key, row[key], epoch)
             writer.flush()
-            t_log = time.perf_counter()
+            t_log = clock()
             save_snapshot(Path(tmp), epoch + 1, {"f": agent.f.state_dict(), "norm": agent.norm.state_dict()})
             save_checkpoint(Path(tmp), {"epoch": epoch, "agent": _agent_state(agent),
                                         "torch_generator": generator.get_state(),
                                         "numpy_rng": rng.bit_generator.state, "config": config_to_dict(cfg)})
-            t_ckpt = time.perf_counter()
+            t_ckpt = clock()
         writer.close()
         envs.close()
         phys = physics_time(env_id, envs.actions, envs.dones, seeds)
@@ -292,14 +303,19 @@ def main() -> None:
     p.add_argument("--vector-env", default="native", choices=("native", "gymnasium"))
     p.add_argument("--warmup", type=int, default=1, help="epochs run before the profiled one")
     p.add_argument("--repeats", type=int, default=7, help="repeats of each update part timed alone")
+    p.add_argument("--clock", choices=("cpu", "wall"), default="cpu",
+                   help="CPU seconds of this process (default) or wall-clock seconds")
     args = p.parse_args()
+    global clock
+    clock = time.process_time if args.clock == "cpu" else time.perf_counter
     torch.set_num_threads(1)
     tune_allocator()
     load = os.getloadavg() if hasattr(os, "getloadavg") else ("?",) * 3
     import fpo_ref
 
     print(f"# python {' '.join(sys.argv)}  (fpo_ref from {Path(fpo_ref.__file__).parent})")
-    print(f"# {platform.machine()}, {os.cpu_count()} CPUs, torch {torch.__version__}, numpy {np.__version__}, "
+    print(f"# {args.clock} seconds; {platform.machine()}, {os.cpu_count()} CPUs, torch {torch.__version__}, "
+          f"numpy {np.__version__}, "
           f"mujoco {mujoco.__version__}; load average {' '.join(f'{x:.2f}' for x in load)}")
     for env_id in args.envs:
         task_spec(env_id)

@@ -147,13 +147,15 @@ def _compare(args: argparse.Namespace) -> None:
         print(f"best of {args.rounds}, {name}: {sps:.0f} steps/s per epoch, {ratio:.1f}% of the raw rate")
 
 
-AGAINST_TASKS = ("SafetyHopperVelocity-v1", "SafetyAntVelocity-v1", "SafetyPointGoal1-v0", "SafetyPointCircle1-v0")
+AGAINST_TASKS = ("SafetyHopperVelocity-v1", "SafetyAntVelocity-v1", "SafetyPointGoal1-v0",
+                 "SafetyPointCircle1-v0")
 
 
 def _random_actions(envs, vector_steps: int, seed: int) -> list[np.ndarray]:
     space = envs.single_action_space
     rng = np.random.default_rng(seed)
-    return [rng.uniform(space.low, space.high, size=(envs.num_envs, *space.shape)) for _ in range(vector_steps)]
+    shape = (envs.num_envs, *space.shape)
+    return [rng.uniform(space.low, space.high, size=shape) for _ in range(vector_steps)]
 
 
 def vector_rate(env_id: str, kind: str, actions: list[np.ndarray], seed: int = 0
@@ -218,8 +220,8 @@ def _against(args: argparse.Namespace) -> None:
     print(f"# python benchmarks/throughput.py --against {args.against} --rounds {args.rounds}: this checkout "
           f"{here} against {commit[:12]}; {cpu_model()}, {os.cpu_count()} CPUs, torch {torch.__version__}, "
           f"1 torch thread, load average {load} at the start")
-    print("# training: median env-steps/s of epochs 1-3 (FPO, Table 1, seed 0, KL early stop on), best of the "
-          "rounds; raw: 20 envs, 1000 vector steps of uniform random actions")
+    print("# training: median env-steps/s of epochs 1-3 (FPO, Table 1, seed 0, KL early stop on), best of "
+          "the rounds; raw: 20 envs, 1000 vector steps of uniform random actions")
     print(f"{'task':26s} {'old':>7s} {'new':>7s} {'new/old':>7s} {'passes old':>12s} {'passes new':>12s} "
           f"{'physics':>8s} {'native':>7s} {'gym':>7s} {'nat/phys':>8s} {'gym/phys':>8s}")
     for env_id in args.envs or AGAINST_TASKS:
@@ -236,8 +238,9 @@ def _against(args: argparse.Namespace) -> None:
         gym_rate, _ = vector_rate(env_id, "gymnasium", actions)
         phys = physics_rate(env_id, actions, dones)
         (old, p_old), (new, p_new) = best["old"], best["new"]
-        print(f"{env_id:26s} {old:7.0f} {new:7.0f} {new / old:7.2f} {'/'.join(f'{p:.0f}' for p in p_old):>12s} "
-              f"{'/'.join(f'{p:.0f}' for p in p_new):>12s} {phys:8.0f} {native:7.0f} {gym_rate:7.0f} "
+        passes_old, passes_new = ("/".join(f"{p:.0f}" for p in ps) for ps in (p_old, p_new))
+        print(f"{env_id:26s} {old:7.0f} {new:7.0f} {new / old:7.2f} {passes_old:>12s} "
+              f"{passes_new:>12s} {phys:8.0f} {native:7.0f} {gym_rate:7.0f} "
               f"{native / phys:8.2f} {gym_rate / phys:8.2f}", flush=True)
 
 
