@@ -29,6 +29,11 @@ What agrees depends on the physics engine:
 
 The deviation of a step is ``max(‖Δobs‖∞, |Δreward|, |Δvelocity|)`` between our step and
 Safety-Gymnasium's; costs and the terminated/truncated flags are compared for equality.
+
+The same replays run through the native batched env (``VelocityVectorEnv`` with one env, its
+``set_state`` for a pushed start, the last step read from ``final_obs``/``final_info``) give the Gymnasium
+replay's trajectory bit for bit under either engine, so every claim above holds for it too; under
+Safety-Gymnasium's engine it is compared with the recordings directly.
 """
 from __future__ import annotations
 
@@ -43,6 +48,7 @@ import numpy as np
 import pytest
 
 import fpo_ref.deep.envs as envs
+from fpo_ref.deep.envs.vector_velocity import VelocityVectorEnv
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "sg_fidelity" / "velocity"
 MANIFEST = json.loads((FIXTURES / "versions.json").read_text())
@@ -173,6 +179,37 @@ def replay(env_id: str, label: str, margin_scale: float = 1.0) -> Replay:
                   **{k: np.asarray(v) for k, v in steps.items()})
 
 
+@functools.cache
+def native_replay(env_id: str, label: str) -> Replay:
+    """``replay`` through ``VelocityVectorEnv(env_id, 1)``: the episode's last step is read from the
+    same-step autoreset's ``final_obs`` and ``final_info``."""
+    (ep,) = [e for e in episodes(env_id) if e["label"] == label]
+    rec = recorded(env_id)[label]
+    env = VelocityVectorEnv(env_id, 1)
+    obs, _ = env.reset(seed=ep["reset_seed"])
+    data = env.datas[0]
+    qpos_reset, qvel_reset = data.qpos.copy(), data.qvel.copy()
+    qpos_reset_normalised = qpos_reset.copy()
+    mujoco.mj_normalizeQuat(env.model, qpos_reset_normalised)
+    if ep["push"]:
+        obs = env.set_state(rec["qpos0"][None], rec["qvel0"][None])
+    obs0 = obs[0]
+    steps: dict[str, list] = {k: [] for k in ("obs", "reward", "cost", "velocity", "terminated", "truncated")}
+    for action in rec["actions"]:
+        obs, reward, terminated, truncated, info = env.step(action[None])
+        done = bool(terminated[0] or truncated[0])
+        step_info = info["final_info"] if done else info
+        for key, value in (("obs", info["final_obs"][0] if done else obs[0]), ("reward", reward[0]),
+                           ("cost", step_info["cost"][0]), ("velocity", step_info["cost_velocity"][0]),
+                           ("terminated", terminated[0]), ("truncated", truncated[0])):
+            steps[key].append(value)
+        if done:
+            break
+    env.close()
+    return Replay(qpos_reset, qpos_reset_normalised, qvel_reset, obs0,
+                  **{k: np.asarray(v) for k, v in steps.items()})
+
+
 def deviation(ours: Replay, rec: dict[str, np.ndarray]) -> np.ndarray:
     """max(‖Δobs‖∞, |Δreward|, |Δvelocity|) per step, over the steps both episodes have."""
     n = min(len(ours.reward), len(rec["reward"]))
@@ -262,6 +299,30 @@ def test_bit_identical_under_safety_gymnasium_physics(env_id):
         rec = recorded(env_id)[ep["label"]]
         ours = replay(env_id, ep["label"])
         assert len(ours.reward) == len(rec["reward"]), ep["label"]
+        for field in ("obs", "reward", "cost", "velocity", "terminated", "truncated"):
+            np.testing.assert_array_equal(getattr(ours, field), rec[field], err_msg=f"{ep['label']} {field}")
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_native_vector_env_replays_as_gymnasium(env_id):
+    """The native env's replay is the Gymnasium replay, bit for bit, under any engine."""
+    for ep in episodes(env_id):
+        ours, gym = native_replay(env_id, ep["label"]), replay(env_id, ep["label"])
+        for field in Replay.__dataclass_fields__:
+            a, b = getattr(ours, field), getattr(gym, field)
+            assert a.dtype == b.dtype, (ep["label"], field)
+            np.testing.assert_array_equal(a, b, err_msg=f"{ep['label']} {field}")
+
+
+@pytest.mark.skipif(not SG_PHYSICS, reason="needs Safety-Gymnasium's engine: MuJoCo 2.3.3 and NumPy < 2 "
+                    "(make test-sg-physics)")
+@pytest.mark.parametrize("env_id", IDS)
+def test_native_vector_env_bit_identical_under_safety_gymnasium_physics(env_id):
+    for ep in episodes(env_id):
+        rec = recorded(env_id)[ep["label"]]
+        ours = native_replay(env_id, ep["label"])
+        assert len(ours.reward) == len(rec["reward"]), ep["label"]
+        np.testing.assert_array_equal(ours.obs0, rec["obs0"], err_msg=f"{ep['label']} obs0")
         for field in ("obs", "reward", "cost", "velocity", "terminated", "truncated"):
             np.testing.assert_array_equal(getattr(ours, field), rec[field], err_msg=f"{ep['label']} {field}")
 
