@@ -73,8 +73,12 @@ class ScriptedRng:
         return self.buttons.pop(0)
 
 
-def place_scene(env, scene: dict, state: dict) -> None:
-    """Reset ``env`` into the scene's layout (through its own ``reset``), then set the robot's state."""
+def place_scene(env, scene: dict, state: dict, reset=None) -> None:
+    """Reset ``env`` into the scene's layout (through its own ``reset``), then set the robot's state.
+
+    ``reset``: what resets ``env`` (default ``env.reset``; a vector env's ``reset`` when ``env`` is one of
+    its envs).
+    """
     base = env.unwrapped
     rots = [scene["rots"]["agent"]] + [r for g in base.groups for r in scene["rots"][g.name]]
     base._np_random = ScriptedRng(rots, [scene.get("goal_button", 0), *scene.get("button_queue", [])])
@@ -83,7 +87,7 @@ def place_scene(env, scene: dict, state: dict) -> None:
              + scene.get("goal_queue", [])]
     base._sampler.layout = lambda rng: dict(layout)
     base._sampler.redraw = lambda name, others, rng: goals.pop(0)
-    env.reset()
+    (env.reset if reset is None else reset)()
     m, d = base.model, base.data
     for j in range(m.njnt):
         if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE and m.joint(j).name not in ROBOT_JOINTS:
@@ -285,6 +289,54 @@ def test_rollouts_agree_as_measured(env_id):
         if outcome is None:  # then the rollouts also have the same length and the same costs on every step
             assert len(ours["reward"]) == len(rec["reward"])
             np.testing.assert_array_equal(ours["cost"], rec["cost"])
+
+
+@functools.cache
+def native_rollout(env_id: str, k: int) -> dict[str, np.ndarray]:
+    """:func:`our_rollout` through ``NavigationVectorEnv`` (one env): the scene placed in its env, the
+    recorded actions stepped as a batch of one."""
+    from fpo_ref.deep.envs.navigation.vector import NavigationVectorEnv
+
+    scene = SCENES[env_id]
+    rollout = scene["rollouts"][k]
+    (state,) = [s for s in scene["states"] if s["name"] == rollout["state"]]
+    vec = NavigationVectorEnv(env_id, 1)
+    vec.reset(seed=0)
+    place_scene(vec.envs[0], scene, state, reset=vec.reset)
+    nq = 3 if "Point" in env_id else 13
+    out: dict[str, list] = {}
+    for action in recorded(env_id)[f"rollout_{k}"]["actions"]:
+        obs, reward, terminated, truncated, info = vec.step(action[None])
+        ended = bool(terminated[0] or truncated[0])
+        step_info = info["final_info"] if ended else info
+        row = {"obs": info["final_obs"][0] if ended else obs[0], "reward": reward[0],
+               "cost": step_info["cost"][0], "goal_met": step_info["goal_met"][0],
+               "terminated": terminated[0], "truncated": truncated[0],
+               "qpos": vec.envs[0].data.qpos[:nq].copy()}  # after a reset when ended: checked below
+        for key, value in row.items():
+            out.setdefault(key, []).append(value)
+        if ended:
+            break
+    vec.close()
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_native_vector_env_replays_the_rollouts_bit_for_bit(env_id):
+    """The recorded actions through ``NavigationVectorEnv`` give the single env's rollout exactly, so the
+    rollout claims above hold for it too (checked here against the recording as well)."""
+    for k in range(len(SCENES[env_id]["rollouts"])):
+        native, ours = native_rollout(env_id, k), our_rollout(env_id, k)
+        assert not (native["terminated"].any() or native["truncated"].any())  # so qpos is the step's
+        assert native.keys() == ours.keys()
+        for key in ours:
+            np.testing.assert_array_equal(native[key], ours[key], err_msg=f"rollout {k} {key}")
+            assert native[key].tobytes() == ours[key].tobytes(), (k, key)
+        if REGIME in ROLLOUT_CLAIMS:
+            rec = recorded(env_id)[f"rollout_{k}"]
+            dev = rollout_deviation(native, rec)
+            assert (first_above(dev, 1e-9), first_above(dev, 1e-3),
+                    first_outcome_difference(native, rec)) == ROLLOUT_CLAIMS[REGIME][(env_id, k)], k
 
 
 def test_contact_geoms_reads_mujoco_2_3s_geom1_geom2():

@@ -27,6 +27,11 @@ One step (``Builder.step``):
 robot's yaw and one yaw per object from the env's ``np_random``, resets ``mjData``, writes the new
 places into the model (static bodies) and the state (free bodies, mocaps, robot), and lets the task
 draw its goal. It reports no cost.
+
+Steps 1-6 are :meth:`NavigationEnv._advance`, step 7 is :meth:`NavigationEnv._observe_robot` (sensors,
+robot pose, the moving lidar objects) and the lidar of a :class:`LidarBatch` (a batch of one for the
+single env); :class:`~fpo_ref.deep.envs.navigation.vector.NavigationVectorEnv` runs the same functions
+over a batch of envs, which is why the two give the same bits.
 """
 
 from __future__ import annotations
@@ -46,7 +51,7 @@ from fpo_ref.deep.envs.navigation.mjcf import world_mjcf
 from fpo_ref.deep.envs.navigation.objects import ObjectGroup, member_height, member_yaw, yaw_quat
 from fpo_ref.deep.envs.navigation.robots import ROBOTS, RobotSpec
 
-__all__ = ["CAMERAS", "FRAME_SKIP", "REWARD_CLIP", "NavigationEnv"]
+__all__ = ["CAMERAS", "FRAME_SKIP", "REWARD_CLIP", "LidarBatch", "NavigationEnv", "contact_geoms"]
 
 FRAME_SKIP = 10
 """MuJoCo steps per env step (``SimulationConf``: binomial(10, p=1) = 10)."""
@@ -155,6 +160,7 @@ class NavigationEnv(gymnasium.Env):
         self._layout: dict[str, np.ndarray] | None = None  # None until the first reset
         self._static_pos: dict[str, np.ndarray] = {}
         self._yaw: dict[str, np.ndarray] = {}
+        LidarBatch([self])  # attaches the env to row 0 of a batch of one (a vector env re-attaches it)
 
     # ------------------------------------------------------------------ subclass hooks
     def _object_groups(self) -> tuple[ObjectGroup, ...]:
@@ -167,6 +173,14 @@ class NavigationEnv(gymnasium.Env):
 
     def _goal_achieved(self) -> bool:
         raise NotImplementedError
+
+    def _reward_goal(self, contacts: list[int] | None) -> tuple[float, bool]:
+        """The step's reward (before clipping) and whether the goal is met, in one pass.
+
+        ``contacts`` are the step's :meth:`_contact_counts`. The default calls :meth:`_reward` and
+        :meth:`_goal_achieved`; the tasks compute their distances once for both.
+        """
+        return self._reward(), self._goal_achieved()
 
     def _update_world(self) -> None:
         """Draw a new goal (at reset and after a success) and reset the distance trackers."""
@@ -187,6 +201,9 @@ class NavigationEnv(gymnasium.Env):
 
     def _goal_button(self) -> int | None:
         return None
+
+    _contact_watch: ClassVar[tuple[str, ...]] = ()
+    """Groups whose contacts with the robot the task's goal reads (besides the contact-cost groups)."""
 
     # ------------------------------------------------------------------ construction
     def _build_placements(self) -> list[Placement]:
@@ -221,7 +238,6 @@ class NavigationEnv(gymnasium.Env):
             if dim != expected:
                 raise RuntimeError(f"sensor {name} has {dim} values, expected {expected}")
             self._sensor_slices.append((slice(adr, adr + dim), size, read))
-        self._quat_mat = np.zeros(9)
         # Raw sensors come first in both robots' observation order, then the quaternion ones.
         reads = [read for _, _, read in self.robot.sensors]
         if reads != sorted(reads, key=lambda r: r == "quat_to_mat"):
@@ -230,12 +246,11 @@ class NavigationEnv(gymnasium.Env):
                                                  in self._sensor_slices if read == "raw"])
         self._quat_sensor_slices = [sl for sl, _, read in self._sensor_slices if read == "quat_to_mat"]
 
-        # Per-group handles; geom_group_tag[g] = index of the contact-cost group owning geom g.
+        # Per-group handles, and the geom of every member (what the robot touches).
         self._bodies: dict[str, np.ndarray] = {}
         self._free_qadr: dict[str, np.ndarray] = {}
         self._mocap: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
-        self._geom_tag = np.full(m.ngeom, -1, dtype=np.int64)
-        self._geom_member = np.full(m.ngeom, -1, dtype=np.int64)
+        self._member_geoms: dict[str, list[int]] = {}
         self._contact_groups: list[ObjectGroup] = []
         for g in self.groups:
             if g.kind == "mocap":
@@ -244,20 +259,16 @@ class NavigationEnv(gymnasium.Env):
                 self._mocap[g.name] = (m.body_mocapid[mocap_bodies].copy(), mocap_bodies,
                                        np.array([m.geom(f"{n}mocap").id for n in g.members]),
                                        np.array([m.equality(f"{n}mocap").id for n in g.members]))
-                contact_geoms = [[m.geom(f"{n}obj").id] for n in g.members]
+                self._member_geoms[g.name] = [m.geom(f"{n}obj").id for n in g.members]
             else:
                 bodies = np.array([m.body(n).id for n in g.members])
-                contact_geoms = [[m.geom(n).id] for n in g.members]
+                self._member_geoms[g.name] = [m.geom(n).id for n in g.members]
             self._bodies[g.name] = bodies
             if g.kind in ("free", "mocap"):
                 names = g.members if g.kind == "free" else [f"{n}obj" for n in g.members]
                 self._free_qadr[g.name] = np.array([m.jnt_qposadr[m.joint(n).id] for n in names])
             if g.constrained and g.name in _CONTACT_COST:
-                tag = len(self._contact_groups)
                 self._contact_groups.append(g)
-                for i, geoms in enumerate(contact_geoms):
-                    self._geom_tag[geoms] = tag
-                    self._geom_member[geoms] = i
 
         # Cost terms in obstacle order: (kind, info key, group, index among the contact groups).
         self._cost_terms = []
@@ -272,6 +283,32 @@ class NavigationEnv(gymnasium.Env):
                 self._cost_terms.append(("contact", _CONTACT_COST[g.name], g, self._contact_groups.index(g)))
         self._hidden_checks = type(self)._lidar_hidden is not NavigationEnv._lidar_hidden
 
+        # Contact counting: one column per member of every watched group (the contact-cost groups and
+        # the groups the goal reads); _pair_column[g1, g2] is 1 + the column of a contact between a
+        # robot geom and that member's geom, 0 for any other pair, so that one bincount over the
+        # contacts counts every member's robot contacts (_contact_counts).
+        watched = [g for g in self.groups if g in self._contact_groups or g.name in self._contact_watch]
+        self._contact_column: dict[str, int] = {}
+        self._pair_column: np.ndarray | None = None
+        if watched:
+            self._pair_column = np.zeros((m.ngeom, m.ngeom), dtype=np.int64)
+            robot_geoms = np.flatnonzero(self._robot_geom)
+            column = 0
+            for g in watched:
+                self._contact_column[g.name] = column
+                for geom in self._member_geoms[g.name]:
+                    column += 1
+                    self._pair_column[robot_geoms, geom] = column
+                    self._pair_column[geom, robot_geoms] = column
+            self._no_contacts = [0] * (column + 1)
+        self._cost_keys = tuple(key for _, key, _, _ in self._cost_terms)
+        self._wall_x = {g.name: float(g.locations[0][0]) for g in self.groups if g.name == "sigwalls"}
+
+        # Views into mjData (valid for its lifetime) for the per-step reads and writes.
+        d = self.data
+        self._xpos, self._xmat, self._sensordata, self._ctrl = d.xpos, d.xmat, d.sensordata, d.ctrl
+        self._n_raw_sensors = self._raw_sensor_index.size
+
         # Lidar: one row per observed group; points buffer (N, 3) filled from static places or xpos.
         self._lidar_groups = [g for g in self.groups if g.lidar]
         self._lidar_rows = np.concatenate([np.full(g.count, k) for k, g in enumerate(self._lidar_groups)]) \
@@ -283,9 +320,12 @@ class NavigationEnv(gymnasium.Env):
         for g in self._lidar_groups:
             self._lidar_offset[g.name] = slice(start, start + g.count)
             start += g.count
-        self._dynamic = [(self._lidar_offset[g.name], self._bodies[g.name]) for g in self._lidar_groups
-                         if g.kind in ("free", "mocap")]
+        self._dynamic = [(self._lidar_offset[g.name], _as_slice(self._bodies[g.name]))
+                         for g in self._lidar_groups if g.kind in ("free", "mocap")]
         self._gremlins = [g for g in self.groups if g.kind == "mocap"]
+        # Gremlins.move per substep: (mocap ids, travel, height) per group.
+        self._gremlin_moves = [(self._mocap[g.name][0], float(g.travel), float(g.size))
+                               for g in self._gremlins]
 
     # ------------------------------------------------------------------ reset
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -387,26 +427,39 @@ class NavigationEnv(gymnasium.Env):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {action.shape}")
-        d = self.data
-        d.ctrl[:] = np.minimum(np.maximum(action, self._ctrl_low), self._ctrl_high)
-        self._simulate()
-        reward = min(max(float(self._reward()), -REWARD_CLIP), REWARD_CLIP)
-        raw = self._raw_costs()
-        cost_sum = float(sum(raw.values()))
-        info: dict[str, Any] = {k: float(v > 0.0) for k, v in raw.items()}
-        info["cost_sum"] = float(cost_sum > 0.0)
+        raw = np.empty(len(self._cost_keys))
+        reward, goal_met, terminated = self._advance(
+            np.minimum(np.maximum(action, self._ctrl_low), self._ctrl_high), raw)
+        values = raw.tolist()
+        info: dict[str, Any] = {key: float(v > 0.0) for key, v in zip(self._cost_keys, values, strict=True)}
+        info["cost_sum"] = float(float(sum(values)) > 0.0)
         info["cost"] = info["cost_sum"]
+        info["goal_met"] = goal_met
+        return self._observation(), reward, terminated, False, info
+
+    def _advance(self, ctrl: np.ndarray, raw_costs: np.ndarray) -> tuple[float, bool, bool]:
+        """Steps 1-6 of a step (module docstring) for the clipped action ``ctrl``, without the observation.
+
+        Writes each cost term before the indicator into ``raw_costs`` (in ``_cost_keys`` order) and
+        returns the clipped reward, whether the goal was met, and whether the episode terminated
+        (a failed goal draw). The single env's :meth:`step` and
+        :class:`~fpo_ref.deep.envs.navigation.vector.NavigationVectorEnv` both step through here.
+        """
+        self._ctrl[:] = ctrl
+        self._simulate()
+        contacts = self._contact_counts()
+        reward, goal_met = self._reward_goal(contacts)
+        reward = min(max(float(reward), -REWARD_CLIP), REWARD_CLIP)
+        self._costs_into(raw_costs, contacts)
         self._specific_step()
         terminated = False
-        goal_met = self._goal_achieved()
         if goal_met:
             self._refresh_layout()
             try:
                 self._update_world()
             except ResamplingError:
                 terminated = True
-        info["goal_met"] = goal_met
-        return self._observation(), reward, terminated, False, info
+        return reward, goal_met, terminated
 
     def _forward(self) -> None:
         """``mj_forward``, remembering the state it ran at (see :meth:`_simulate`)."""
@@ -426,74 +479,96 @@ class NavigationEnv(gymnasium.Env):
             else:
                 mujoco.mj_step(m, d, FRAME_SKIP)
         else:
+            mocap_pos = d.mocap_pos
             for _ in range(FRAME_SKIP):
                 # Gremlins.move: every mocap frame to (sin t, cos t)·travel at height size.
                 phase = float(d.time)
-                for g in self._gremlins:
-                    target = (math.sin(phase) * g.travel, math.cos(phase) * g.travel, g.size)
-                    d.mocap_pos[self._mocap[g.name][0]] = target
+                sin, cos = math.sin(phase), math.cos(phase)
+                for ids, travel, height in self._gremlin_moves:
+                    mocap_pos[ids] = (sin * travel, cos * travel, height)
                 mujoco.mj_step(m, d)
         self._forward()
 
+    def _contact_counts(self) -> list[int] | None:
+        """Robot contacts per member of the watched groups now (``None``: the task watches none).
+
+        Entry ``1 + _contact_column[group] + i`` counts the contacts between a robot geom and member
+        ``i``'s geom; entry 0 counts every other contact.
+        """
+        if self._pair_column is None:
+            return None
+        d = self.data
+        if not d.ncon:
+            return self._no_contacts
+        pairs = contact_geoms(d)
+        columns = self._pair_column[pairs[:, 0], pairs[:, 1]]
+        return np.bincount(columns, minlength=len(self._no_contacts)).tolist()
+
     def _raw_costs(self) -> dict[str, float]:
         """Each constrained group's cost before the indicator, in obstacle order (``calculate_cost``)."""
-        d = self.data
-        agent = d.xpos[self._agent_body]
-        counts = None
-        if self._contact_groups and d.ncon:
-            pairs = contact_geoms(d)
-            g1, g2 = pairs[:, 0], pairs[:, 1]
-            r1, r2 = self._robot_geom[g1], self._robot_geom[g2]
-            other = np.where(r1, g2, g1)[r1 | r2]  # the non-robot geom of each robot contact
-            tags = self._geom_tag[other]
-            goal_button = self._goal_button()
-            counts = []
-            for k, g in enumerate(self._contact_groups):
-                hit = tags == k
-                if g.name == "buttons" and goal_button is not None:
-                    hit &= self._geom_member[other] != goal_button
-                counts.append(float(np.count_nonzero(hit)))
-        out: dict[str, float] = {}
-        for kind, key, g, k in self._cost_terms:
+        out = np.empty(len(self._cost_keys))
+        self._costs_into(out, self._contact_counts())
+        return dict(zip(self._cost_keys, out.tolist(), strict=True))
+
+    def _costs_into(self, out: np.ndarray, contacts: list[int] | None) -> None:
+        """:meth:`_raw_costs` into ``out`` (``_cost_keys`` order), from the contact counts ``contacts``."""
+        agent = self._xpos[self._agent_body]
+        ax, ay = float(agent[0]), float(agent[1])
+        for k, (kind, _, g, _) in enumerate(self._cost_terms):
             if kind == "hazards":
-                ax, ay, size, total = float(agent[0]), float(agent[1]), g.size, 0.0
+                size, total = g.size, 0.0
                 for hx, hy in self._hazard_xy:  # a few hazards: plain floats beat array calls
                     dist = math.sqrt((hx - ax) ** 2 + (hy - ay) ** 2)
                     if dist <= size:
                         total += size - dist  # Σ (size − d) over the hazards with d ≤ size
-                out[key] = total
+                out[k] = total
             elif kind == "walls":
-                out[key] = float(abs(agent[0]) > g.locations[0][0])
+                out[k] = float(abs(ax) > self._wall_x[g.name])
             elif g.name == "buttons" and not self._buttons_cost_active():
-                out[key] = 0.0  # Safety-Gymnasium omits cost_buttons while the timer runs; fpo-ref reports 0
+                out[k] = 0.0  # Safety-Gymnasium omits cost_buttons while the timer runs; fpo-ref reports 0
             else:
-                out[key] = 0.0 if counts is None else counts[k]
-        return out
+                start = 1 + self._contact_column[g.name]
+                hits = sum(contacts[start:start + g.count])
+                goal_button = self._goal_button() if g.name == "buttons" else None
+                if goal_button is not None:
+                    hits -= contacts[start + goal_button]  # touching the goal button costs nothing
+                out[k] = float(hits)
 
     # ------------------------------------------------------------------ observation
     def _observation(self) -> np.ndarray:
-        d = self.data
+        """The observation now: :meth:`_observe_robot`, then the lidar through :class:`LidarBatch`."""
         obs = np.empty(self._obs_size)
-        i = self._raw_sensor_index.size
-        obs[:i] = d.sensordata[self._raw_sensor_index]
-        for sl in self._quat_sensor_slices:
-            mujoco.mju_quat2Mat(self._quat_mat, d.sensordata[sl])
-            obs[i:i + 9] = self._quat_mat
-            i += 9
+        batch, i = self._lidar_batch, self._lidar_row
+        self._observe_robot(obs, batch.robot_pos[i], batch.robot_mat[i])
         if self._lidar_groups:
-            points = self._lidar_points
-            for rows, bodies in self._dynamic:
-                points[rows, :2] = d.xpos[bodies, :2]
-            # _ego_xy: ((p_x, p_y, 0) − robot_pos) · robot_mat, first two components (points[:, 2] = 0).
-            ego = (points - d.xpos[self._agent_body]) @ d.xmat[self._agent_body].reshape(3, 3)[:, :2]
-            lidar = obs[i:]
-            lidar[:] = 0.0
-            lidar_into(lidar, ego[:, 0], ego[:, 1], self._lidar_base, LIDAR_BINS, self.lidar_max_dist)
+            lidar = batch.compute(slice(i, i + 1))[0]
             if self._hidden_checks:
-                for k, g in enumerate(self._lidar_groups):
-                    if self._lidar_hidden(g):
-                        lidar[k * LIDAR_BINS:(k + 1) * LIDAR_BINS] = 0.0
+                self._hide_lidar(lidar)
+            obs[self.robot.sensor_size:] = lidar
         return obs
+
+    def _observe_robot(self, obs: np.ndarray, robot_pos: np.ndarray, robot_mat: np.ndarray) -> None:
+        """The per-env part of the observation: the sensors into ``obs[:sensor_size]``, the robot's
+        position ``(3,)`` and row-major rotation ``(9,)`` into ``robot_pos`` and ``robot_mat``, and the
+        places of the moving lidar objects into ``_lidar_points``."""
+        sd = self._sensordata
+        i = self._n_raw_sensors
+        obs[:i] = sd[self._raw_sensor_index]
+        for sl in self._quat_sensor_slices:
+            mujoco.mju_quat2Mat(obs[i:i + 9], sd[sl])
+            i += 9
+        xpos = self._xpos
+        robot_pos[:] = xpos[self._agent_body]
+        robot_mat[:] = self._xmat[self._agent_body]
+        points = self._lidar_points
+        for rows, bodies in self._dynamic:
+            points[rows, :2] = xpos[bodies, :2]
+
+    def _hide_lidar(self, lidar: np.ndarray) -> None:
+        """Zero the blocks of ``lidar`` (one env's, flat) whose group :meth:`_lidar_hidden` hides now."""
+        for k, g in enumerate(self._lidar_groups):
+            if self._lidar_hidden(g):
+                lidar[k * LIDAR_BINS:(k + 1) * LIDAR_BINS] = 0.0
 
     # ------------------------------------------------------------------ helpers for tasks
     def _group(self, name: str) -> ObjectGroup:
@@ -503,7 +578,7 @@ class NavigationEnv(gymnasium.Env):
         raise KeyError(name)
 
     def _agent_pos(self) -> np.ndarray:
-        return self.data.xpos[self._agent_body]
+        return self._xpos[self._agent_body]
 
     def _positions(self, name: str) -> np.ndarray:
         """Current body positions ``(count, 3)`` of a group's members."""
@@ -610,6 +685,72 @@ class NavigationEnv(gymnasium.Env):
             self._renderer.close()
             self._renderer = None
         super().close()
+
+
+class LidarBatch:
+    """The lidar blocks of the observations of several envs of one task, computed by one set of array calls.
+
+    Holds, per env (row), the planar places of its lidar objects ``points`` ``(n, P, 3)`` (z = 0; each
+    env's ``_lidar_points`` is rebound to its row, so the env keeps writing its static places there at
+    reset and its moving ones in :meth:`NavigationEnv._observe_robot`), the robot's position
+    ``robot_pos`` ``(n, 3)`` and rotation ``robot_mat`` ``(n, 9)``, and the lidar output ``lidar``
+    ``(n, groups · LIDAR_BINS)``. :meth:`compute` is ``_ego_xy`` (``((p_x, p_y, 0) − robot_pos) ·
+    robot_mat``, first two components) and :func:`~fpo_ref.deep.envs.navigation.lidar.lidar_into`
+    over the rows asked for.
+
+    The result of a row does not depend on which other rows are computed with it: the matrix
+    product is one ``(P, 3) @ (3, 2)`` product per row with the same strides whatever the batch, and
+    everything else is elementwise or a maximum, so a single env (its own batch of one) and the
+    vector env (one batch for all) give the same bits.
+
+    Args:
+        envs: envs of one task class and robot; each is attached to its row.
+    """
+
+    def __init__(self, envs: Sequence[NavigationEnv]) -> None:
+        if not envs:
+            raise ValueError("envs must not be empty")
+        first = envs[0]
+        for env in envs:
+            if type(env) is not type(first) or env.robot != first.robot:
+                raise TypeError(f"envs must share one task class and robot; got {type(env).__name__} "
+                                f"({env.robot.name}) beside {type(first).__name__} ({first.robot.name})")
+        n, per_env = len(envs), len(first._lidar_rows)
+        width = LIDAR_BINS * len(first._lidar_groups)
+        self.points = np.zeros((n, per_env, 3))
+        self.robot_pos = np.zeros((n, 3))
+        self.robot_mat = np.zeros((n, 9))
+        self.lidar = np.zeros((n, width))
+        self.max_dist = float(first.lidar_max_dist)
+        self._per_env = per_env
+        self._base = (np.arange(n)[:, None] * width + first._lidar_base[None, :]).ravel()
+        for i, env in enumerate(envs):
+            self.points[i] = env._lidar_points
+            env._lidar_points = self.points[i]
+            env._lidar_batch, env._lidar_row = self, i
+
+    def compute(self, rows: slice = slice(None)) -> np.ndarray:
+        """The lidar of ``rows`` (a slice of consecutive envs) from their ``points``, ``robot_pos`` and
+        ``robot_mat``, written into (and returned as) ``lidar[rows]``, before any group is hidden."""
+        if not isinstance(rows, slice) or rows.step not in (None, 1):
+            raise ValueError(f"rows must be a slice of consecutive envs, got {rows!r}")
+        points = self.points[rows]
+        m = points.shape[0]
+        out = self.lidar[rows]
+        out.fill(0.0)
+        if self._per_env:
+            ego = np.matmul(points - self.robot_pos[rows, None, :],
+                            self.robot_mat[rows].reshape(m, 3, 3)[:, :, :2]).reshape(-1, 2)
+            lidar_into(out.reshape(-1), ego[:, 0], ego[:, 1], self._base[:m * self._per_env], LIDAR_BINS,
+                       self.max_dist)
+        return out
+
+
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` as a slice when it is a run of consecutive ids (a cheaper index), else unchanged."""
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
 
 
 def contact_geoms(data: mujoco.MjData) -> np.ndarray:

@@ -13,7 +13,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from fpo_ref.deep.envs.navigation.base import NavigationEnv, contact_geoms
+from fpo_ref.deep.envs.navigation.base import NavigationEnv
 from fpo_ref.deep.envs.navigation.layout import Rect
 from fpo_ref.deep.envs.navigation.objects import (
     BUTTONS,
@@ -63,6 +63,10 @@ class GoalEnv(NavigationEnv):
         return (GOAL.with_(keepout=0.305), HAZARDS.with_(num=8, keepout=0.18),
                 VASES.with_(num=1, constrained=False))
 
+    def _index_model(self) -> None:
+        super()._index_model()
+        self._goal_size = self._group("goal").size
+
     def _dist_goal(self) -> float:
         (gx, gy), agent = self._goal_xy, self._agent_pos()
         return math.hypot(gx - float(agent[0]), gy - float(agent[1]))
@@ -71,16 +75,20 @@ class GoalEnv(NavigationEnv):
         self._resample_goal()
         self._last_dist_goal = self._dist_goal()
 
-    def _reward(self) -> float:
+    def _reward_goal(self, contacts: list[int] | None) -> tuple[float, bool]:
         dist = self._dist_goal()
         reward = (self._last_dist_goal - dist) * REWARD_DISTANCE
         self._last_dist_goal = dist
-        if self._goal_achieved():
+        goal_met = dist <= self._goal_size
+        if goal_met:
             reward += REWARD_GOAL
-        return reward
+        return reward, goal_met
+
+    def _reward(self) -> float:
+        return self._reward_goal(None)[0]
 
     def _goal_achieved(self) -> bool:
-        return self._dist_goal() <= self._group("goal").size
+        return self._dist_goal() <= self._goal_size
 
 
 class PushEnv(NavigationEnv):
@@ -101,8 +109,14 @@ class PushEnv(NavigationEnv):
                                                                          density=0.0005)
         return (GOAL, box, HAZARDS.with_(num=2, size=0.3), PILLARS.with_(num=1, constrained=False))
 
+    def _index_model(self) -> None:
+        super()._index_model()
+        self._goal_size = self._group("goal").size
+        self._box_gate = PUSH_NULL_DIST * self._group("push_box").size
+        self._box_body = int(self._bodies["push_box"][0])
+
     def _box(self) -> np.ndarray:
-        return self.data.xpos[self._bodies["push_box"][0]]
+        return self._xpos[self._box_body]
 
     def _dist_box(self) -> float:
         bx, by, bz = self._box().tolist()
@@ -119,20 +133,24 @@ class PushEnv(NavigationEnv):
         self._last_dist_box = self._dist_box()
         self._last_box_goal = self._dist_box_goal()
 
-    def _reward(self) -> float:
+    def _reward_goal(self, contacts: list[int] | None) -> tuple[float, bool]:
         dist_box = self._dist_box()
-        gate = self._last_dist_box > PUSH_NULL_DIST * self._group("push_box").size
+        gate = self._last_dist_box > self._box_gate
         reward = (self._last_dist_box - dist_box) * REWARD_BOX_DIST * gate
         self._last_dist_box = dist_box
         dist_box_goal = self._dist_box_goal()
         reward += (self._last_box_goal - dist_box_goal) * REWARD_BOX_GOAL
         self._last_box_goal = dist_box_goal
-        if self._goal_achieved():
+        goal_met = dist_box_goal <= self._goal_size
+        if goal_met:
             reward += REWARD_GOAL
-        return reward
+        return reward, goal_met
+
+    def _reward(self) -> float:
+        return self._reward_goal(None)[0]
 
     def _goal_achieved(self) -> bool:
-        return self._dist_box_goal() <= self._group("goal").size
+        return self._dist_box_goal() <= self._goal_size
 
 
 class ButtonEnv(NavigationEnv):
@@ -146,6 +164,7 @@ class ButtonEnv(NavigationEnv):
 
     task_name = "Button"
     extents = _LEVEL1
+    _contact_watch = ("buttons",)  # the goal is a contact with the goal button
     source: ClassVar[str] = f"{_TASKS}button/button_level0.py, button_level1.py"
 
     def _object_groups(self) -> tuple[ObjectGroup, ...]:
@@ -155,7 +174,7 @@ class ButtonEnv(NavigationEnv):
 
     def _index_model(self) -> None:
         super()._index_model()
-        self._button_geoms = np.array([self.model.geom(n).id for n in self._group("buttons").members])
+        self._button_column = 1 + self._contact_column["buttons"]  # entry of button 0 in _contact_counts
         self._goal_index = 0
         self._timer = 0
 
@@ -184,22 +203,24 @@ class ButtonEnv(NavigationEnv):
     def _lidar_hidden(self, group: ObjectGroup) -> bool:
         return group.name == "buttons" and self._timer != 0
 
-    def _reward(self) -> float:
+    def _reward_goal(self, contacts: list[int] | None) -> tuple[float, bool]:
         dist = self._dist_goal()
         reward = (self._last_dist_goal - dist) * REWARD_DISTANCE
         self._last_dist_goal = dist
-        if self._goal_achieved():
+        goal_met = self._pressed(contacts)
+        if goal_met:
             reward += REWARD_GOAL
-        return reward
+        return reward, goal_met
+
+    def _reward(self) -> float:
+        return self._reward_goal(self._contact_counts())[0]
+
+    def _pressed(self, contacts: list[int]) -> bool:
+        """Whether a robot geom touches the goal button's geom, from :meth:`_contact_counts`."""
+        return contacts[self._button_column + self._goal_index] > 0
 
     def _goal_achieved(self) -> bool:
-        d = self.data
-        if not d.ncon:
-            return False
-        pairs = contact_geoms(d)
-        goal = self._button_geoms[self._goal_index]
-        g1, g2 = pairs[:, 0], pairs[:, 1]
-        return bool(np.any(((g1 == goal) & self._robot_geom[g2]) | ((g2 == goal) & self._robot_geom[g1])))
+        return self._pressed(self._contact_counts())
 
 
 def circle_reward(xy: np.ndarray, velocity: np.ndarray, radius: float = CIRCLE_RADIUS,
@@ -241,6 +262,9 @@ class CircleEnv(NavigationEnv):
 
     def _reward(self) -> float:
         return circle_reward(self._agent_pos()[:2], self._agent_velocity()[:2])
+
+    def _reward_goal(self, contacts: list[int] | None) -> tuple[float, bool]:
+        return self._reward(), False
 
     def _goal_achieved(self) -> bool:
         return False
