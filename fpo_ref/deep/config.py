@@ -96,7 +96,7 @@ class RunConfig:
     checkpoint_every: int = _f(1, "write a checkpoint every this many epochs (and at the end)")
     torch_threads: int = _f(1, "torch intra-op threads")
     progress: bool = _f(True, "print a progress line while training")
-    vector_env: str = _f("gymnasium", "the vector env: native (fpo-ref's batched env, fpo_ref/deep/envs/"
+    vector_env: str = _f("native", "the vector env: native (fpo-ref's batched env, fpo_ref/deep/envs/"
                          "vector.py) or gymnasium (Gymnasium's SyncVectorEnv over gymnasium.make, for "
                          "debugging and fidelity checks); both give the same floats")
 

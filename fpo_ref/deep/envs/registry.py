@@ -133,7 +133,7 @@ def make_env(env_id: str, **kwargs: Any) -> gymnasium.Env:
     return gymnasium.make(gymnasium.registry[env_id], **kwargs)
 
 
-def make_vec_env(env_id: str, num_envs: int, *, vectorization_mode: str = "sync",
+def make_vec_env(env_id: str, num_envs: int, *, vectorization_mode: str = "native",
                  vector_kwargs: dict[str, Any] | None = None, **kwargs: Any) -> gymnasium.vector.VectorEnv:
     """A vector env of a known task (``info["cost"]`` arrives per env with its ``_cost`` mask).
 
