@@ -36,7 +36,8 @@ def _rows(run_dir) -> list[dict[str, str]]:
         return [{k: v for k, v in r.items() if k not in TIMING} for r in csv.DictReader(fh)]
 
 
-@pytest.mark.parametrize("env_id,algo", [("SafetyHopperVelocity-v1", "fpo"), ("SafetyPointGoal1-v0", "ppo_lag")])
+@pytest.mark.parametrize("env_id,algo", [("SafetyHopperVelocity-v1", "fpo"),
+                                         ("SafetyPointGoal1-v0", "ppo_lag")])
 def test_training_through_either_vector_env_gives_the_same_run(tmp_path, env_id, algo):
     runs = {}
     for kind in ("native", "gymnasium"):
