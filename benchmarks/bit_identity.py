@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import csv
 import os
-import platform
 import shlex
 import subprocess
 import sys
@@ -36,6 +35,8 @@ import time
 from pathlib import Path
 
 import torch
+
+from fpo_ref.deep.provenance import cpu_model
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_BASE = "21ff11c"
@@ -59,16 +60,6 @@ ALGOS = {"fpo": PAPER_FPO, "fpo-released": RELEASED_SWITCHES, "ppo": ["--algo", 
          "ppo_lag": ["--algo", "ppo_lag", *OMNISAFE]}
 TASKS = {"hopper": "SafetyHopperVelocity-v1", "pointgoal1": "SafetyPointGoal1-v0"}
 CASES = {f"{task}-{algo}": (env, flags) for task, env in TASKS.items() for algo, flags in ALGOS.items()}
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def worktree(base: str, tree: Path | None) -> tuple[Path, str]:

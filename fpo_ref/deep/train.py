@@ -2,6 +2,7 @@
 
 With no arguments it trains FPO on SafetyHopperVelocity-v1 with the paper's Table 1 settings.
 Every config field is a flag (``--help``). A run folder holds ``config.json`` (resolved),
+``provenance.json`` (commit, package versions and CPU of the start and of every resume),
 ``progress.csv`` (one row per epoch), TensorBoard events under ``tb/``, ``checkpoint.pt``
 (written atomically) and ``snapshots/`` (``F_phi`` after 1, 2, 5, 10, 20, 50, ... epochs and the
 last); ``--resume DIR`` continues a killed run from its last checkpoint.
@@ -43,6 +44,7 @@ from fpo_ref.deep.config import (
     config_to_dict,
     resolve,
 )
+from fpo_ref.deep.provenance import append_provenance, provenance_record
 from fpo_ref.deep.rollout import collect
 
 __all__ = ["CSV_FIELDS", "main", "make_vector_env", "train"]
@@ -146,6 +148,8 @@ def train(cfg: Config, resume: bool = False, out=sys.stdout) -> Path:
         rng.bit_generator.state = ckpt["numpy_rng"]
         start_epoch, env_steps, elapsed = ckpt["epoch"] + 1, ckpt["env_steps"], ckpt["elapsed"]
     atomic_write_bytes(run_dir / "config.json", json.dumps(config_to_dict(cfg), indent=2).encode())
+    event = "resume" if resume else "start"
+    append_provenance(run_dir, provenance_record(event, start_epoch, run.torch_threads))
     progress_csv = _ProgressCSV(run_dir / "progress.csv", start_epoch)
     from torch.utils.tensorboard import SummaryWriter
 

@@ -6,7 +6,7 @@
 #   bash results/full_budget/carry.sh save SWEEP_DIR     # unfinished runs -> resume/, complete -> data/
 #   bash results/full_budget/carry.sh restore SWEEP_DIR  # resume/ and data/ -> SWEEP_DIR (runs it lacks only)
 #
-# `save` copies, per run that has a checkpoint, checkpoint.pt first and then config.json,
+# `save` copies, per run that has a checkpoint, checkpoint.pt first and then config.json, provenance.json,
 # progress.csv, train.log and snapshots/ into results/full_budget/resume/<env>/<run>/. Checkpoints
 # are written atomically and `train --resume` drops progress rows past the checkpoint, so a copy
 # taken while the run trains is consistent. A complete run leaves resume/: `save` puts its final
@@ -44,12 +44,14 @@ case "$MODE" in
         final=$DONE/$name; mkdir -p "$final"
         cp "$ckpt" "$final/checkpoint.pt.tmp" && mv "$final/checkpoint.pt.tmp" "$final/checkpoint.pt"
         cp "$run/config.json" "$run/progress.csv" "$final/"
+        [ -e "$run/provenance.json" ] && cp "$run/provenance.json" "$final/"
         if [ -d "$run/snapshots" ]; then rm -rf "$final/snapshots"; cp -r "$run/snapshots" "$final/"; fi
         rm -rf "$dest"; echo "complete: $name, final checkpoint kept in $DONE"; continue
       fi
       mkdir -p "$dest"
       cp "$ckpt" "$dest/checkpoint.pt.tmp" && mv "$dest/checkpoint.pt.tmp" "$dest/checkpoint.pt"
       cp "$run/config.json" "$run/progress.csv" "$dest/"
+      [ -e "$run/provenance.json" ] && cp "$run/provenance.json" "$dest/"
       [ -e "$run/train.log" ] && cp "$run/train.log" "$dest/"
       if [ -d "$run/snapshots" ]; then rm -rf "$dest/snapshots"; cp -r "$run/snapshots" "$dest/"; fi
       echo "saved $name (progress rows $done of $total)"
