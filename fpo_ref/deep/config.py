@@ -249,8 +249,8 @@ def build_parser(prog: str = "python -m fpo_ref.deep.train") -> argparse.Argumen
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("--resume", metavar="DIR", default=None,
-                   help="continue the run in DIR from its last checkpoint (other flags are ignored "
-                        "except --total-steps, which may extend the run)")
+                   help="continue the run in DIR from its last checkpoint, as it was configured (other "
+                        "flags are ignored; a --total-steps other than the run's is refused)")
     for gname, cls in _GROUPS.items():
         group = p.add_argument_group(gname, (cls.__doc__ or "").strip())
         hints = get_type_hints(cls)
@@ -405,8 +405,12 @@ def resolve(cfg: Config) -> Config:
         raise ConfigError(f"unknown env {run.env!r}; known ids: {', '.join(known_env_ids())}")
     if run.algo not in ALGOS:
         raise ConfigError(f"algo must be one of {', '.join(ALGOS)}, got {run.algo!r}")
+    if run.num_envs >= 1 and run.steps_per_epoch % run.num_envs:
+        raise ConfigError(f"--steps-per-epoch ({run.steps_per_epoch}) must be a multiple of --num-envs "
+                          f"({run.num_envs}): an epoch is a whole number of vector steps")
     if run.vector_env not in VECTOR_ENV_KINDS:
-        raise ConfigError(f"--vector-env must be one of {', '.join(VECTOR_ENV_KINDS)}, got {run.vector_env!r}")
+        raise ConfigError(f"--vector-env must be one of {', '.join(VECTOR_ENV_KINDS)}, "
+                          f"got {run.vector_env!r}")
     if fpo.variant not in VARIANTS:
         raise ConfigError(f"--variant must be one of {', '.join(VARIANTS)}, got {fpo.variant!r}")
     if run.algo != "fpo" and fpo.variant != "paper":

@@ -234,8 +234,10 @@ def main(argv: list[str] | None = None) -> int:
             # The run continues in DIR, wherever it was started from (its run_dir may be relative).
             cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, run_dir=str(args.resume)))
             total = vars(args).get("run.total_steps")
-            if total is not None:
-                cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, total_steps=total))
+            if total is not None and total != cfg.run.total_steps:
+                raise ConfigError(f"--resume continues {args.resume} as it was configured (total_steps "
+                                  f"{cfg.run.total_steps}); --total-steps {total} would change the run "
+                                  "(the learning rate decays over total_steps): start a new run instead")
             cfg = resolve(cfg)
             train(cfg, resume=True)
         else:

@@ -25,7 +25,7 @@ def _in_tmp(tmp_path, monkeypatch):
 def test_start_and_resume_each_append_a_record(tmp_path):
     run = tmp_path / "run"
     assert main(["--run-dir", str(run), "--total-steps", "80", *TINY]) == 0
-    assert main(["--resume", str(run), "--total-steps", "120"]) == 0
+    assert main(["--resume", str(run)]) == 0  # a complete run: nothing to train, one more record
     records = provenance.read_provenance(run)
     assert [(r["event"], r["epoch"]) for r in records] == [("start", 0), ("resume", 2)]
     head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True)
