@@ -38,7 +38,15 @@ from torch import nn
 from fpo_ref import core
 from fpo_ref.deep import fast_tanh
 from fpo_ref.deep.config import Config, apply_conventions, apply_variant
-from fpo_ref.deep.networks import Critic, GaussianActor, RunningNorm
+from fpo_ref.deep.networks import (
+    Critic,
+    GaussianActor,
+    RunningNorm,
+    normal_entropy,
+    normal_kl,
+    normal_log_prob,
+    repeated_row_scale,
+)
 from fpo_ref.deep.rollout import Rollout
 
 __all__ = ["Advantages", "Agent", "TrainingDiverged"]
@@ -84,6 +92,38 @@ def omnisafe_normalise(x: torch.Tensor, mean: torch.Tensor, var: torch.Tensor,
     return ((x.to(torch.float64) - mean) / std).clamp(-OMNISAFE_OBS_CLIP, OMNISAFE_OBS_CLIP).to(torch.float32)
 
 
+def omnisafe_normalise_numpy(x: np.ndarray, mean: np.ndarray, var: np.ndarray, n: float) -> np.ndarray:
+    """:func:`omnisafe_normalise` for a float64 array, in float64 (its float32 values after a cast).
+
+    The same elementwise IEEE operations in the same order, so the same bits; the agent's
+    :meth:`Agent.observe` uses this form (a numpy call costs less than a torch call on one
+    vector step's observations).
+    """
+    if n <= 1:
+        return x
+    std = np.maximum(np.sqrt(var * (n / (n - 1))), OMNISAFE_OBS_STD_FLOOR)
+    out = x - mean
+    out /= std
+    np.maximum(out, -OMNISAFE_OBS_CLIP, out=out)  # torch.clamp's order; NaN stays NaN
+    return np.minimum(out, OMNISAFE_OBS_CLIP, out=out)
+
+
+def _clip_grad_norm_(params: list[nn.Parameter], max_norm: float) -> None:
+    """``nn.utils.clip_grad_norm_(params, max_norm)`` with the scaling by 1 left out.
+
+    The same operations as torch's (``torch/nn/utils/clip_grad.py``: the foreach norms, the norm of
+    their stack, ``max_norm / (norm + 1e-6)`` clamped to 1); where that coefficient is exactly 1
+    the gradients are kept instead of multiplied by it, which leaves every value as it is.
+    """
+    grads = [p.grad for p in params if p.grad is not None]
+    if not grads:
+        return
+    total_norm = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads, 2.0)), 2.0)
+    clip_coef = torch.clamp(max_norm / (total_norm + 1e-6), max=1.0)
+    if not float(clip_coef) == 1.0:  # also a NaN coefficient, which torch multiplies in
+        torch._foreach_mul_(grads, clip_coef)
+
+
 def released_stored_values(x: np.ndarray, x_next: np.ndarray, c: np.ndarray, terminated: np.ndarray,
                            truncated: np.ndarray, gamma_c: float, kind: str
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -112,6 +152,25 @@ def released_stored_values(x: np.ndarray, x_next: np.ndarray, c: np.ndarray, ter
     if kind == "feasibility":
         return stored, np.where(terminated, 0.0, nxt), terminated, truncated
     return stored, np.where(terminated, 1.0, nxt), np.zeros_like(terminated), terminated | truncated
+
+
+def _adam_step(opt: torch.optim.Adam) -> None:
+    """``opt.step()`` by Adam's multi-tensor ("foreach") implementation, its recorded setting kept.
+
+    On the CPU the foreach operations run tensor by tensor the operations of the single-tensor
+    loop that Adam uses there by default (``torch/optim/adam.py``: the same ``lerp_``, ``mul_``,
+    ``addcmul_``, ``sqrt``, ``div_``, ``add_`` and ``addcdiv_`` with the same scalars), so every
+    value is the same, with fewer Python calls. The groups' ``foreach`` entry is restored after
+    the step, so ``state_dict()`` (checkpoints) records what it did before.
+    """
+    saved = [group["foreach"] for group in opt.param_groups]
+    for group in opt.param_groups:
+        group["foreach"] = True
+    try:
+        opt.step()
+    finally:
+        for group, foreach in zip(opt.param_groups, saved, strict=True):
+            group["foreach"] = foreach
 
 
 class _Multiplier:
@@ -192,14 +251,26 @@ class Agent(nn.Module):
 
     # ---- acting ---------------------------------------------------------------------------
     def observe(self, raw: np.ndarray, update: bool = True) -> torch.Tensor:
-        x = torch.as_tensor(np.asarray(raw), dtype=torch.float64)
-        if not self.cfg.ppo.obs_normalize:
-            return x.to(torch.float32)
-        if update:
-            self.norm.update(x)
-        if self.cfg.baseline.obs_norm == "omnisafe":
-            return omnisafe_normalise(x, self.norm.mean, self.norm.var, self.norm.count)
-        return self.norm(x)
+        """The policy's input for raw observations ``raw`` (float32), after updating the statistics.
+
+        ``update=False`` normalises with the current statistics and leaves them as they are. The
+        normaliser runs in numpy (:meth:`RunningNorm.update_numpy`, :meth:`RunningNorm.normalise`,
+        :func:`omnisafe_normalise_numpy`), with the floats of its torch form; the result is a fresh
+        torch tensor (torch's alignment, which the networks' matrix products see).
+        """
+        x = np.asarray(raw, dtype=np.float64)
+        if self.cfg.ppo.obs_normalize:
+            norm = self.norm
+            if update:
+                norm.update_numpy(x.reshape(-1, x.shape[-1]))
+            if self.cfg.baseline.obs_norm == "omnisafe":
+                mean, var, count = norm.arrays()
+                x = omnisafe_normalise_numpy(x, mean, var, float(count))
+            else:
+                x = norm.normalise(x)
+        out = torch.empty(x.shape, dtype=torch.float32)
+        out.numpy()[...] = x
+        return out
 
     def act(self, obs: torch.Tensor, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
         return self.sample(self.actor.distribution(obs), generator)
@@ -210,7 +281,7 @@ class Agent(nn.Module):
         """An action from ``dist`` drawn with ``generator``, and its log-probability."""
         noise = torch.randn(dist.mean.shape, generator=generator)
         act = dist.mean + dist.stddev * noise
-        return act, dist.log_prob(act).sum(-1)
+        return act, normal_log_prob(dist.mean, dist.stddev, act).sum(-1)
 
     @property
     def clip_f_target(self) -> bool:
@@ -347,15 +418,44 @@ class Agent(nn.Module):
 
     # ---- the update -----------------------------------------------------------------------
     def _critic_step(self, critic: Critic, opt: torch.optim.Optimizer, loss: torch.Tensor) -> float:
+        """One Adam step on ``loss + critic_norm_coef Σ_p Σ p²`` (Table 1's L2 penalty); returns it.
+
+        The penalty is evaluated without autograd and its gradient ``(2 p) critic_norm_coef`` added
+        to the loss's: the operations autograd performs for it (the power's derivative ``2 p``
+        times the incoming ``critic_norm_coef``, then the sum of the two gradients of each
+        parameter, which is commutative), without recording and replaying the penalty's graph.
+        """
         ppo = self.cfg.ppo
-        loss = loss + ppo.critic_norm_coef * sum((p**2).sum() for p in critic.net.parameters())
-        if not torch.isfinite(loss):
-            raise TrainingDiverged(f"critic loss is {float(loss.detach())}")
+        params = list(critic.parameters())
+        with torch.no_grad():
+            total = loss.detach() + ppo.critic_norm_coef * sum((p**2).sum() for p in critic.net.parameters())
+        if not torch.isfinite(total):
+            raise TrainingDiverged(f"critic loss is {float(total)}")
         opt.zero_grad()
         loss.backward()
-        nn.utils.clip_grad_norm_(critic.parameters(), ppo.max_grad_norm)
-        opt.step()
-        return float(loss.detach())
+        with torch.no_grad():
+            penalty_grads = torch._foreach_mul(torch._foreach_mul(params, 2.0), ppo.critic_norm_coef)
+            reached = [(p.grad, g) for p, g in zip(params, penalty_grads, strict=True) if p.grad is not None]
+            for p, g in zip(params, penalty_grads, strict=True):
+                if p.grad is None:  # a parameter the loss does not reach: the penalty's gradient alone
+                    p.grad = g
+            if reached:
+                torch._foreach_add_([grad for grad, _ in reached], [g for _, g in reached])
+        _clip_grad_norm_(params, ppo.max_grad_norm)
+        _adam_step(opt)
+        return float(total)
+
+    def _epoch_policy_advantage(self, a: Advantages) -> torch.Tensor | None:
+        """``Ā`` of every sample as float32, where the update leaves it fixed; else ``None``.
+
+        ``Ā`` depends on the epoch's advantages and on ``β`` (FPO) or ``λ`` (PPO-Lag), which the
+        update changes only with ``--beta-update minibatch``. Each formula is elementwise (the
+        release's standardisation is over the whole epoch either way), so a minibatch's rows of
+        this tensor are the values :meth:`policy_advantage` gives for the minibatch.
+        """
+        if self.algo == "fpo" and self.cfg.fpo.beta_update == "minibatch":
+            return None
+        return torch.as_tensor(self.policy_advantage(a, np.arange(a.adv_r_n.shape[0])), dtype=torch.float32)
 
     def update(self, ro: Rollout, a: Advantages, rng: np.random.Generator) -> dict[str, float]:
         """``update_iters`` passes of minibatch steps on (17), (16) and (18); KL early stop."""
@@ -363,43 +463,57 @@ class Agent(nn.Module):
         obs = ro.obs.reshape(-1, ro.obs.shape[-1])
         act = ro.act.reshape(-1, ro.act.shape[-1])
         logp_old = ro.logp.reshape(-1)
-        old_dist = torch.distributions.Normal(ro.mu.reshape(act.shape), ro.std.reshape(act.shape),
-                                              validate_args=False)
+        # The rollout policy's Gaussian for the exact KL, as torch.distributions.Normal holds it.
+        old_loc, old_scale = torch.broadcast_tensors(ro.mu.reshape(act.shape), ro.std.reshape(act.shape))
         t = {k: torch.as_tensor(getattr(a, k), dtype=torch.float32) for k in ("adv_r", "adv_f", "v", "f")}
         n = obs.shape[0]
         batch = min(ppo.batch_size, n)
         if self.rc is not None:
             t.update({k: torch.as_tensor(getattr(a, k), dtype=torch.float32) for k in ("rc", "adv_rc")})
+        adv_epoch = self._epoch_policy_advantage(a)
         sums = dict.fromkeys(("loss_pi", "loss_v", "loss_f", "loss_rc", "clip_frac", "entropy"), 0.0)
         steps = iters = 0
         kl = 0.0
+        new_loc = new_scale = None  # the updated actor's Gaussian on every sample, from the last KL
         for _ in range(ppo.update_iters):
             iters += 1
             perm = rng.permutation(n)
+            perm_t = torch.from_numpy(perm)
             for start in range(0, n, batch):
                 idx = perm[start:start + batch]
-                ti = torch.as_tensor(idx)
+                ti = perm_t[start:start + batch]
+                # The minibatch's rows: index_select copies them as x[ti] does, at a third of its cost.
+                x = obs.index_select(0, ti)
+                mb = {k: v.index_select(0, ti) for k, v in t.items()}
                 sums["loss_v"] += self._critic_step(self.v, self.opt_v, core.value_loss(
-                    self.v(obs[ti]), t["v"][ti], t["adv_r"][ti]))
+                    self.v(x), mb["v"], mb["adv_r"]))
                 if self.algo != "ppo":
                     sums["loss_f"] += self._critic_step(self.f, self.opt_f, core.feasibility_loss(
-                        self.f(obs[ti]), t["f"][ti], t["adv_f"][ti], clip_target=self.clip_f_target))
+                        self.f(x), mb["f"], mb["adv_f"], clip_target=self.clip_f_target))
                 if self.rc is not None:  # R_psi regresses on its GAE target, unclipped (the release)
                     sums["loss_rc"] += self._critic_step(self.rc, self.opt_rc, core.feasibility_loss(
-                        self.rc(obs[ti]), t["rc"][ti], t["adv_rc"][ti]))
-                dist = self.actor.distribution(obs[ti])
-                ratio = torch.exp(dist.log_prob(act[ti]).sum(-1) - logp_old[ti])
-                adv_bar = torch.as_tensor(self.policy_advantage(a, idx), dtype=torch.float32)
-                entropy = dist.entropy().sum(-1).mean()
+                        self.rc(x), mb["rc"], mb["adv_rc"]))
+                loc, scale = self.actor.loc_scale(x)
+                scale, log = repeated_row_scale(scale)
+                log_prob = normal_log_prob(loc, scale, act.index_select(0, ti), log).sum(-1)
+                ratio = torch.exp(log_prob - logp_old.index_select(0, ti))
+                if adv_epoch is not None:
+                    adv_bar = adv_epoch.index_select(0, ti)
+                else:
+                    adv_bar = torch.as_tensor(self.policy_advantage(a, idx), dtype=torch.float32)
+                entropy = normal_entropy(scale, log).sum(-1).mean()
                 # The bonus: the entropy summed over action dimensions (ours) or averaged (OmniSafe).
-                bonus = entropy if self.cfg.baseline.entropy_reduce == "sum" else dist.entropy().mean()
+                if self.cfg.baseline.entropy_reduce == "sum":
+                    bonus = entropy
+                else:
+                    bonus = normal_entropy(scale, log).mean()
                 loss_pi = core.clipped_policy_loss(ratio, adv_bar, ppo.clip) - ppo.entropy_coef * bonus
                 if not torch.isfinite(loss_pi):
                     raise TrainingDiverged(f"policy loss is {float(loss_pi.detach())}")
                 self.opt_actor.zero_grad()
                 loss_pi.backward()
-                nn.utils.clip_grad_norm_(self.actor.parameters(), ppo.max_grad_norm)
-                self.opt_actor.step()
+                _clip_grad_norm_(list(self.actor.parameters()), ppo.max_grad_norm)
+                _adam_step(self.opt_actor)
                 if self.algo == "fpo" and fpo.beta_update == "minibatch":  # Eq. (14), this minibatch's ratio
                     self.step_beta(a.f[idx], a.adv_f[idx], ratio.detach().double().numpy())
                 sums["loss_pi"] += float(loss_pi.detach())
@@ -407,13 +521,16 @@ class Agent(nn.Module):
                 sums["clip_frac"] += float(((ratio - 1).abs() > ppo.clip).float().mean())
                 steps += 1
             with torch.no_grad():  # exact KL(pi_old || pi_new) of the Gaussians, averaged over states
-                new_dist = self.actor.distribution(obs)
-                kl = float(torch.distributions.kl_divergence(old_dist, new_dist).sum(-1).mean())
+                new_loc, new_scale = self.actor.loc_scale(obs)
+                kl = float(normal_kl(old_loc, old_scale, new_loc, new_scale).sum(-1).mean())
             if kl > ppo.target_kl:
                 break
         if self.algo == "fpo" and (fpo.beta_update == "epoch" or self.lam_out is not None):
-            with torch.no_grad():  # the ratio of the updated actor on the whole batch
-                ratio_all = torch.exp(self.actor.log_prob(obs, act) - logp_old).double().numpy()
+            with torch.no_grad():  # the ratio of the updated actor on the whole batch (its last KL's mean)
+                if new_loc is None:
+                    new_loc, new_scale = self.actor.loc_scale(obs)
+                logp_new = normal_log_prob(new_loc, new_scale, act).sum(-1)
+                ratio_all = torch.exp(logp_new - logp_old).double().numpy()
             j_beta, j_lam = core.released_multiplier_terms(a.f, a.adv_f, ratio_all, a.feasible,
                                                            self.cfg.ppo.cost_gamma, fpo.eps)
             if fpo.beta_update == "epoch":  # one step of beta on the whole batch

@@ -36,12 +36,13 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
 from torch import nn
 
-__all__ = ["IMPLS", "Tanh", "available", "build_error", "fast_tanh", "resolve_impl"]
+__all__ = ["IMPLS", "Tanh", "available", "build_error", "fast_tanh", "forward_kernel", "resolve_impl"]
 
 #: Values of the ``--tanh-impl`` option: ``auto`` resolves to ``fast`` when the kernel builds.
 IMPLS = ("auto", "fast", "torch")
@@ -304,6 +305,18 @@ def fast_tanh(x: torch.Tensor, inplace: bool = False) -> torch.Tensor:
     if inplace and x.is_contiguous() and not x.is_leaf:
         return _FastTanhInplace.apply(x)
     return _FastTanh.apply(x)
+
+
+def forward_kernel() -> Callable[[int, int, int], None] | None:
+    """The compiled forward loop ``f(x_ptr, y_ptr, n)`` (``y = tanh(x)`` on ``n`` float32), or ``None``.
+
+    For callers that know their tensors are contiguous float32 CPU tensors and call it on their
+    ``data_ptr()`` (``x_ptr == y_ptr`` is allowed), without the checks of :func:`fast_tanh`: the
+    rollout's no-grad forward passes (:class:`fpo_ref.deep.networks.InferenceMLP`), where those
+    checks are a large part of a call's cost. The values are :func:`fast_tanh`'s.
+    """
+    lib = _library()
+    return None if lib is None else lib.fpo_tanh_forward
 
 
 class Tanh(nn.Module):

@@ -14,6 +14,24 @@ Conventions (see ``docs/algorithm.md``):
   ``info["final_info"]`` there;
 * ``c_t = 1[cost_t > 0]`` is the violation indicator of the step, computed by the environment on
   the state after the step (Safety-Gymnasium's convention).
+
+Per vector step the loop makes the network calls the arithmetic needs and no more: the actor's
+mean at ``x_t`` (the action needs it), each critic once at ``x_{t+1}`` (which is also the next
+step's ``x_t``), and each critic once more at the final observations of the envs that just ended,
+each call without ``nn.Module`` dispatch (:class:`~fpo_ref.deep.networks.InferenceMLP`). The
+calls are not merged (the networks' first layers side by side in one product, one critic call
+over the next and the final observations): the BLAS picks its kernel by the shape of a product,
+and a merged product gives the separate calls' floats only where the kernels it picks for the
+merged shape round every row as the separate ones do, which holds for some shapes on some CPUs
+and not for others (a critic's output layer over ``20 + k`` rows differs in the last bit from
+calls over 20 and ``k`` rows), so they are not used. What does not depend on the step is done
+once per epoch: the policy's standard deviation ``exp(log_std)`` (state-independent), and the
+log-probabilities of the actions, evaluated after the loop over the whole epoch with
+``torch.distributions.Normal``'s formula (its ``log(std)`` computed as each step's ``Normal``
+computed it, the rest ``+ - * /``, so each row gets the value a per-step evaluation gives).
+Buffers are preallocated and filled in place; the observation normaliser runs in numpy on the raw
+float64 observations (:meth:`~fpo_ref.deep.agent.Agent.observe`); episode statistics are
+updated with array operations where episodes end.
 """
 
 from __future__ import annotations
@@ -22,6 +40,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+
+from fpo_ref.deep.networks import InferenceMLP, normal_log_prob
 
 __all__ = ["EpisodeStats", "Rollout", "collect", "step_costs"]
 
@@ -84,71 +104,90 @@ def step_costs(info: dict, done: np.ndarray, n_envs: int) -> np.ndarray:
 
 def collect(envs, agent, horizon: int, seeds: list[int], generator: torch.Generator,
             on_step=None) -> tuple[Rollout, EpisodeStats]:
-    """Run ``horizon`` vector steps of ``agent``'s policy from a fresh seeded reset."""
+    """Run ``horizon`` vector steps of ``agent``'s policy from a fresh seeded reset.
+
+    ``on_step(t, stats)`` is called after each step ``t = 1..horizon`` with the episodes finished
+    so far. The action noise is one ``torch.randn((n_envs, act_dim), generator=generator)`` per
+    step. Raises ``FloatingPointError`` at the first step whose action is not finite.
+    """
     n = envs.num_envs
     low = envs.single_action_space.low
     high = envs.single_action_space.high
     raw, _ = envs.reset(seed=seeds)
     obs_dim = raw.shape[-1]
-    # The observation of step t + 1 is normalised (and enters the running statistics) once, when
-    # it arrives; the same tensor is the policy's input at t + 1.
     act_dim = envs.single_action_space.shape[0]
     obs_buf = torch.zeros((horizon, n, obs_dim))
     act_buf = torch.zeros((horizon, n, act_dim))
-    logp_buf = torch.zeros((horizon, n))
     mu_buf = torch.zeros((horizon, n, act_dim))
-    std_buf = torch.zeros((horizon, n, act_dim))
     critic_names = agent.critic_names  # ("v", "f") or ("v", "f", "rc"), the order of agent.critics
-    arrays = {k: np.zeros((horizon, n)) for k in ("r", "cost", *critic_names,
-                                                  *(f"{c}_next" for c in critic_names))}
+    critics = [getattr(agent, name).inference() for name in critic_names]
+    actor_mean = InferenceMLP(agent.actor.mean)
+    # values[c][t] is critic c at x_t for t = 0..T (x_T: the observation after the last step);
+    # final[c][t, i] at the final observation where env i ended at step t.
+    values = [np.zeros((horizon + 1, n)) for _ in critic_names]
+    final = [np.zeros((horizon, n)) for _ in critic_names]
+    r_buf, cost_buf = np.zeros((horizon, n)), np.zeros((horizon, n))
     term_buf = np.zeros((horizon, n), dtype=bool)
     trunc_buf = np.zeros((horizon, n), dtype=bool)
     ep_ret, ep_cost, ep_len = np.zeros(n), np.zeros(n), np.zeros(n, dtype=np.int64)
     stats = EpisodeStats([], [], [])
-    obs = agent.observe(raw)
     with torch.no_grad():
-        values = agent.critics(obs)
+        std = agent.actor.log_std.exp()  # state-independent: the same for every step and row
+        obs = agent.observe(raw)
+        for c, critic in enumerate(critics):
+            values[c][0] = critic(obs).numpy()
     for t in range(horizon):
         with torch.no_grad():
-            dist = agent.actor.distribution(obs)
-            act, logp = agent.sample(dist, generator)
-        if not torch.isfinite(act).all():
+            mu = actor_mean(obs)
+            noise = torch.randn((n, act_dim), generator=generator)
+            act_np = torch.add(mu, std * noise, out=act_buf[t]).numpy()
+            obs_buf[t].copy_(obs)
+            mu_buf[t].copy_(mu)
+        if not np.isfinite(act_np).all():
             raise FloatingPointError(
                 f"the policy's action is not finite at step {t} of the epoch: NaN or inf in the "
                 "observations or in the actor's parameters")
-        raw_next, r, term, trunc, info = envs.step(np.clip(act.numpy(), low, high))
+        # np.clip's values (maximum, then minimum), without its argument handling.
+        raw_next, r, term, trunc, info = envs.step(np.minimum(np.maximum(act_np, low), high))
         done = np.logical_or(term, trunc)
+        any_done = done.any()
         cost = step_costs(info, done, n)
-        obs_next = agent.observe(raw_next)
         with torch.no_grad():
             # V(x_{t+1}) is the next step's V(x_t), except where the env was reset (take the final
             # observation) and at the last step of the epoch. The same for every critic.
-            new_values = agent.critics(obs_next)
-            next_values = [x.clone() for x in new_values]
-            if done.any():
+            obs = agent.observe(raw_next)
+            for c, critic in enumerate(critics):
+                values[c][t + 1] = critic(obs).numpy()
+            if any_done:
                 idx = np.flatnonzero(done)
-                final = np.stack([info["final_obs"][i] for i in idx])
-                for nxt, fin in zip(next_values, agent.critics(agent.observe(final, update=False)),
-                                    strict=True):
-                    nxt[idx] = fin
-        obs_buf[t], act_buf[t], logp_buf[t] = obs, act, logp
-        mu_buf[t], std_buf[t] = dist.mean, dist.stddev
-        arrays["r"][t], arrays["cost"][t] = r, cost
-        for name, now, nxt in zip(critic_names, values, next_values, strict=True):
-            arrays[name][t], arrays[f"{name}_next"][t] = now.numpy(), nxt.numpy()
+                fin_obs = agent.observe(np.stack([info["final_obs"][i] for i in idx]), update=False)
+                for c, critic in enumerate(critics):
+                    final[c][t, idx] = critic(fin_obs).numpy()
+        r_buf[t], cost_buf[t] = r, cost
         term_buf[t], trunc_buf[t] = term, trunc
         ep_ret += r
         ep_cost += cost
         ep_len += 1
-        for i in np.flatnonzero(done):
-            stats.returns.append(float(ep_ret[i]))
-            stats.costs.append(float(ep_cost[i]))
-            stats.lengths.append(int(ep_len[i]))
-            ep_ret[i] = ep_cost[i] = 0.0
-            ep_len[i] = 0
-        obs, values = obs_next, new_values
+        if any_done:
+            stats.returns.extend(ep_ret[idx].tolist())
+            stats.costs.extend(ep_cost[idx].tolist())
+            stats.lengths.extend(ep_len[idx].tolist())
+            ep_ret[idx] = ep_cost[idx] = 0.0
+            ep_len[idx] = 0
         if on_step is not None:
             on_step(t + 1, stats)
-    rollout = Rollout(obs_buf, act_buf, logp_buf, mu_buf, std_buf, terminated=term_buf,
-                      truncated=trunc_buf, **arrays)
+    ended = term_buf | trunc_buf
+    arrays = {}
+    for c, name in enumerate(critic_names):
+        arrays[name] = values[c][:horizon].copy()
+        arrays[f"{name}_next"] = np.where(ended, final[c], values[c][1:])
+    with torch.no_grad():
+        loc, scale = torch.broadcast_tensors(mu_buf, std)
+        # log(std) as each step's Normal computed it, on its (n_envs, act_dim) expansion (the same
+        # call for every step), then repeated over the epoch; the rest of the formula is + - * /.
+        step_log = std.expand(n, act_dim).log()
+        logp = normal_log_prob(loc, scale, act_buf, lambda s: step_log.expand(s.shape)).sum(-1)
+        std_buf = scale.contiguous()
+    rollout = Rollout(obs_buf, act_buf, logp, mu_buf, std_buf, r=r_buf, cost=cost_buf,
+                      terminated=term_buf, truncated=trunc_buf, **arrays)
     return rollout, stats
