@@ -18,15 +18,15 @@ separate are measured alone on the epoch's own data and subtracted:
 * **inference**: the rollout's network calls replayed on its recorded observations (the actor's
   mean on each vector step's batch, every critic on it);
 * **rollout bookkeeping**: ``collect``'s time minus the env's ``step``/``reset`` and inference;
-* **update parts**: one minibatch step of each critic and of the actor (forward, loss, backward,
-  gradient clip, Adam), the per-minibatch policy advantage and the KL pass over the epoch, each
-  timed alone on a copy of the agent (median of ``--repeats``) and multiplied by the number of
-  times the update ran it; "update, other" is the rest of the update's measured total.
+* **update parts**: timed inside the profiled epoch's own update, by wrapping the agent's critic
+  forwards, its critic steps (``Agent._critic_step``: L2 penalty, backward, gradient clip, Adam) and
+  the actor's forward (on the minibatches, and on the whole epoch for the KL passes); the rest of the
+  update is the actor's loss, backward and Adam step and the loop's bookkeeping.
 
 Times are seconds per epoch, of this process's CPU time by default (``--clock wall`` for wall-clock
 seconds); shares are of the profiled epoch's total. One process, one torch thread, as training runs.
-A part measured alone can cost a little more or less than inside the loop (caches, the machine's other
-load), so a remainder ("update: other", "rollout bookkeeping") can come out slightly negative.
+Inference, measured alone, can cost a little more or less than inside the loop (caches, the machine's
+other load), so the rollout's remainder ("rollout bookkeeping") can come out slightly off.
 Figures depend on the machine and its load: the output prints both.
 """
 
@@ -34,10 +34,8 @@ from __future__ import annotations
 
 import argparse
 import copy
-import math
 import os
 import platform
-import statistics
 import sys
 import tempfile
 import time
@@ -46,9 +44,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import torch
-from torch import nn
 
-from fpo_ref import core
 from fpo_ref.deep.agent import Agent
 from fpo_ref.deep.allocator import tune_allocator
 from fpo_ref.deep.checkpoint import save_checkpoint, save_snapshot
@@ -152,78 +148,42 @@ def inference_time(agent: Agent, obs: torch.Tensor) -> float:
     return total
 
 
-def _median_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = clock()
-        fn()
-        times.append(clock() - t0)
-    return statistics.median(times)
+class _Timer:
+    """Wraps callables of the agent (instance attributes shadowing its methods) and sums their time."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    def wrap(self, owner, attr: str, name, size_of=None) -> None:
+        """Time ``owner.attr``; ``name`` is a label, or a function of the call's first argument's rows."""
+        inner = getattr(owner, attr)
+
+        def timed(*args, **kwargs):
+            t0 = clock()
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                label = name(args[0].shape[0]) if callable(name) else name
+                self.seconds[label] = self.seconds.get(label, 0.0) + clock() - t0
+
+        setattr(owner, attr, timed)
 
 
-def update_parts(agent: Agent, rollout, adv, metrics: dict, repeats: int) -> dict[str, float]:
-    """Each part of the update timed alone on a copy of the agent, times the update's call counts."""
-    a = copy.deepcopy(agent)
-    ppo = a.cfg.ppo
-    obs = rollout.obs.reshape(-1, rollout.obs.shape[-1])
-    act = rollout.act.reshape(-1, rollout.act.shape[-1])
-    logp_old = rollout.logp.reshape(-1)
-    n = obs.shape[0]
-    batch = min(ppo.batch_size, n)
-    idx = np.random.default_rng(0).permutation(n)[:batch]
-    ti = torch.as_tensor(idx)
-    f32 = {k: torch.as_tensor(getattr(adv, k), dtype=torch.float32) for k in ("adv_r", "adv_f", "v", "f")}
-    passes = int(metrics["update_iters"])
-    minibatches = passes * math.ceil(n / batch)
-
-    def critic_step(net, opt, loss_fn):
-        def run():
-            loss = loss_fn(net(obs[ti]))
-            loss = loss + ppo.critic_norm_coef * sum((p**2).sum() for p in net.net.parameters())
-            opt.zero_grad()
-            loss.backward()
-            nn.utils.clip_grad_norm_(net.parameters(), ppo.max_grad_norm)
-            opt.step()
-        return run
-
-    def actor_step():
-        dist = a.actor.distribution(obs[ti])
-        ratio = torch.exp(dist.log_prob(act[ti]).sum(-1) - logp_old[ti])
-        adv_bar = torch.as_tensor(a.policy_advantage(adv, idx), dtype=torch.float32)
-        bonus = ppo.entropy_coef * dist.entropy().sum(-1).mean()
-        loss = core.clipped_policy_loss(ratio, adv_bar, ppo.clip) - bonus
-        a.opt_actor.zero_grad()
-        loss.backward()
-        nn.utils.clip_grad_norm_(a.actor.parameters(), ppo.max_grad_norm)
-        a.opt_actor.step()
-
-    old = torch.distributions.Normal(rollout.mu.reshape(act.shape), rollout.std.reshape(act.shape),
-                                     validate_args=False)
-
-    def kl_pass():
-        with torch.no_grad():
-            torch.distributions.kl_divergence(old, a.actor.distribution(obs)).sum(-1).mean()
-
-    parts = {"update: value critic steps": minibatches * _median_time(critic_step(
-        a.v, a.opt_v, lambda out: core.value_loss(out, f32["v"][ti], f32["adv_r"][ti])), repeats)}
-    if a.algo != "ppo":
-        parts["update: feasibility/cost critic steps"] = minibatches * _median_time(critic_step(
-            a.f, a.opt_f, lambda out: core.feasibility_loss(out, f32["f"][ti], f32["adv_f"][ti],
-                                                            clip_target=a.clip_f_target)), repeats)
-    if a.rc is not None:
-        rc = torch.as_tensor(adv.rc, dtype=torch.float32)
-        adv_rc = torch.as_tensor(adv.adv_rc, dtype=torch.float32)
-        parts["update: recovery critic steps"] = minibatches * _median_time(critic_step(
-            a.rc, a.opt_rc, lambda out: core.feasibility_loss(out, rc[ti], adv_rc[ti])), repeats)
-    t_adv = _median_time(lambda: a.policy_advantage(adv, idx), repeats)
-    t_actor = _median_time(actor_step, repeats) - t_adv
-    parts["update: actor steps (without the advantage)"] = minibatches * t_actor
-    parts["update: policy advantage per minibatch"] = minibatches * t_adv
-    parts["update: KL passes"] = passes * _median_time(kl_pass, repeats)
-    return parts
+def instrument_update(agent: Agent, n_samples: int) -> _Timer:
+    """Time the update's parts on ``agent`` itself: every critic's forward, every critic step
+    (penalty, backward, gradient clip, Adam: ``Agent._critic_step``), the actor's forward on the
+    minibatches and on the whole epoch (the KL passes, and the epoch-end ratio)."""
+    timer = _Timer()
+    for name in agent.critic_names:
+        timer.wrap(getattr(agent, name), "forward", "update: critic forwards")
+    timer.wrap(agent, "_critic_step", "update: critic steps (backward, L2 penalty, clip, Adam)")
+    actor_call = "loc_scale" if hasattr(agent.actor, "loc_scale") else "distribution"
+    timer.wrap(agent.actor, actor_call, lambda rows: "update: actor forwards, KL passes (whole epoch)"
+               if rows == n_samples else "update: actor forwards, minibatches")
+    return timer
 
 
-def profile(env_id: str, algo: str, vector_env: str, warmup: int, repeats: int) -> tuple[dict, dict]:
+def profile(env_id: str, algo: str, vector_env: str, warmup: int) -> tuple[dict, dict]:
     with tempfile.TemporaryDirectory() as tmp:
         # Older code (a worktree on PYTHONPATH, for a "before" profile) has only the Gymnasium path.
         native_aware = "vector_env" in RunConfig.__dataclass_fields__
@@ -256,6 +216,8 @@ def profile(env_id: str, algo: str, vector_env: str, warmup: int, repeats: int) 
             adv = agent.advantages(rollout)
             t_adv = clock()
             snapshot = copy.deepcopy(agent) if epoch == warmup else None
+            timer = instrument_update(agent, rollout.obs.shape[0] * rollout.obs.shape[1]) \
+                if epoch == warmup else None
             metrics = agent.update(rollout, adv, rng)
             t_update = clock()
             row = {"epoch": epoch, "env_steps": 0, "episodes": len(stats.returns), "ep_return": 0.0,
@@ -286,9 +248,9 @@ def profile(env_id: str, algo: str, vector_env: str, warmup: int, repeats: int) 
         parts["inference (network calls)"] = t_inf
         parts["rollout bookkeeping"] = (t_collect - t_start) - env_total - envs.reset_time - t_inf
         parts["multiplier and advantages"] = t_adv - t_collect
-        up = update_parts(snapshot, rollout, adv, metrics, repeats)
-        parts.update(up)
-        parts["update: other"] = (t_update - t_adv) - sum(up.values())
+        parts.update(timer.seconds)
+        rest = (t_update - t_adv) - sum(timer.seconds.values())
+        parts["update: actor loss, backward, Adam; loop bookkeeping"] = rest
         parts["logging (CSV, TensorBoard)"] = t_log - t_update
         parts["snapshot and checkpoint"] = t_ckpt - t_log
         info = {"total": t_ckpt - t_start, "startup": startup, "update_iters": metrics["update_iters"],
@@ -302,7 +264,6 @@ def main() -> None:
     p.add_argument("--algo", default="fpo")
     p.add_argument("--vector-env", default="native", choices=("native", "gymnasium"))
     p.add_argument("--warmup", type=int, default=1, help="epochs run before the profiled one")
-    p.add_argument("--repeats", type=int, default=7, help="repeats of each update part timed alone")
     p.add_argument("--clock", choices=("cpu", "wall"), default="cpu",
                    help="CPU seconds of this process (default) or wall-clock seconds")
     args = p.parse_args()
@@ -319,7 +280,7 @@ def main() -> None:
           f"mujoco {mujoco.__version__}; load average {' '.join(f'{x:.2f}' for x in load)}")
     for env_id in args.envs:
         task_spec(env_id)
-        parts, info = profile(env_id, args.algo, args.vector_env, args.warmup, args.repeats)
+        parts, info = profile(env_id, args.algo, args.vector_env, args.warmup)
         total = info["total"]
         print(f"\n## {env_id}: {args.algo}, --vector-env {args.vector_env}, epoch {args.warmup} "
               f"({info['steps']} steps, {info['update_iters']:.0f} update passes): {total:.2f} s, "
