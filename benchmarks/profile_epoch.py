@@ -159,27 +159,27 @@ class _Timer:
         inner = getattr(owner, attr)
 
         def timed(*args, **kwargs):
+            label = name(args[0].shape[0]) if callable(name) else name
             t0 = clock()
             try:
                 return inner(*args, **kwargs)
             finally:
-                label = name(args[0].shape[0]) if callable(name) else name
                 self.seconds[label] = self.seconds.get(label, 0.0) + clock() - t0
 
         setattr(owner, attr, timed)
 
 
-def instrument_update(agent: Agent, n_samples: int) -> _Timer:
+def instrument_update(agent: Agent) -> _Timer:
     """Time the update's parts on ``agent`` itself: every critic's forward, every critic step
     (penalty, backward, gradient clip, Adam: ``Agent._critic_step``), the actor's forward on the
-    minibatches and on the whole epoch (the KL passes, and the epoch-end ratio)."""
+    minibatches (with grad) and on the whole epoch without grad (the KL passes, the final ratio)."""
     timer = _Timer()
     for name in agent.critic_names:
         timer.wrap(getattr(agent, name), "forward", "update: critic forwards")
     timer.wrap(agent, "_critic_step", "update: critic steps (backward, L2 penalty, clip, Adam)")
     actor_call = "loc_scale" if hasattr(agent.actor, "loc_scale") else "distribution"
-    timer.wrap(agent.actor, actor_call, lambda rows: "update: actor forwards, KL passes (whole epoch)"
-               if rows == n_samples else "update: actor forwards, minibatches")
+    timer.wrap(agent.actor, actor_call, lambda rows: "update: actor forwards, minibatches"
+               if torch.is_grad_enabled() else "update: actor forwards without grad (KL passes, ratio)")
     return timer
 
 
@@ -216,8 +216,7 @@ def profile(env_id: str, algo: str, vector_env: str, warmup: int) -> tuple[dict,
             adv = agent.advantages(rollout)
             t_adv = clock()
             snapshot = copy.deepcopy(agent) if epoch == warmup else None
-            timer = instrument_update(agent, rollout.obs.shape[0] * rollout.obs.shape[1]) \
-                if epoch == warmup else None
+            timer = instrument_update(agent) if epoch == warmup else None
             metrics = agent.update(rollout, adv, rng)
             t_update = clock()
             row = {"epoch": epoch, "env_steps": 0, "episodes": len(stats.returns), "ep_return": 0.0,
