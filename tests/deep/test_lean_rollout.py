@@ -39,13 +39,7 @@ from fpo_ref.deep.rollout import EpisodeStats, Rollout, collect, step_costs
 TANH_IMPLS = ["torch", "fast"] if fast_tanh.available() else ["torch"]
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """Training's ``--torch-threads 1``; more threads on a loaded 2-core machine only add waiting."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")  # training's --torch-threads 1 (conftest.py)
 
 
 def _equal(a, b) -> bool:

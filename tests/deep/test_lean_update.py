@@ -27,13 +27,7 @@ from fpo_ref.deep.rollout import Rollout
 OBS_DIM, ACT_DIM, T, N_ENVS = 5, 3, 30, 4  # 120 samples: minibatches of 32, the last of 24
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """Training's ``--torch-threads 1``."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")  # training's --torch-threads 1 (conftest.py)
 
 
 # ---- the reference ----------------------------------------------------------------------------
