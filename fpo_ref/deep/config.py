@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any, get_type_hints
 
@@ -58,6 +59,10 @@ VARIANT_SWITCHES: dict[str, tuple[Any, Any]] = {
 VARIANT_COST_GAMMA = (0.95, 0.97)
 
 BASELINE_CONVENTIONS = ("omnisafe", "ours")
+
+#: Float options for which +inf is a meaningful value (no KL early stop, no gradient clipping); every
+#: other float option must be finite (NaN never is).
+MAY_BE_INFINITE = frozenset({("ppo", "target_kl"), ("ppo", "max_grad_norm")})
 
 #: The switches that ``--baseline-conventions`` presets (PPO and PPO-Lagrangian only): value under
 #: ``omnisafe`` (OmniSafe 0.5.0's update loop, docs/algorithm.md "Baseline conventions") and under
@@ -434,6 +439,13 @@ def resolve(cfg: Config) -> Config:
         raise ConfigError(f"--tanh-impl fast: {exc}") from None
     run_dir = run.run_dir or f"runs/{run.env}/{run.algo}-seed{run.seed}"
     run = dataclasses.replace(run, run_dir=run_dir)
+    parts = {"run": run, "ppo": ppo, "lagrange": lag, "fpo": fpo, "baseline": cfg.baseline}
+    for group, part in parts.items():
+        for f in dataclasses.fields(part):
+            value = getattr(part, f.name)
+            if isinstance(value, float) and not math.isfinite(value) \
+                    and not (value == math.inf and (group, f.name) in MAY_BE_INFINITE):
+                raise ConfigError(f"--{f.name.replace('_', '-')} must be a finite number, got {value!r}")
 
     def positive(group: str, name: str, value: float, integer: bool = False) -> None:
         if integer and (not isinstance(value, int) or isinstance(value, bool)):
@@ -464,6 +476,8 @@ def resolve(cfg: Config) -> Config:
         raise ConfigError(f"--beta-init must be positive (beta > 0, Sec. 4.4), got {fpo.beta_init!r}")
     if fpo.beta_lr < 0:
         raise ConfigError(f"--beta-lr must be non-negative, got {fpo.beta_lr!r}")
+    if fpo.lam_out_init < 0 or fpo.lam_out_lr < 0:
+        raise ConfigError("--lam-out-init and --lam-out-lr must be non-negative")
     if fpo.beta_update not in ("minibatch", "epoch"):
         raise ConfigError(f"--beta-update must be minibatch or epoch, got {fpo.beta_update!r}")
     if fpo.feasibility not in ("cdf", "cvf"):
