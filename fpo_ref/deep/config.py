@@ -16,6 +16,7 @@ import argparse
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from decimal import Decimal, InvalidOperation
 from typing import Any, get_type_hints
 
 __all__ = [
@@ -38,6 +39,7 @@ __all__ = [
     "config_from_args",
     "config_from_dict",
     "config_to_dict",
+    "parse_count",
     "resolve",
 ]
 
@@ -246,6 +248,34 @@ def _parse_bool(text: str) -> bool:
     raise argparse.ArgumentTypeError(f"expected true/false, got {text!r}")
 
 
+_COUNT_SUFFIXES = {"k": 10**3, "m": 10**6, "g": 10**9}
+
+
+def parse_count(text: str) -> int:
+    """An integer option as users write step counts: ``10000000``, ``10_000_000``, ``1e7``, ``10M``, ``20k``.
+
+    The value must be an exact integer (``1.5e3`` is 1500; ``1.5`` and ``2.5k1`` are refused).
+
+    >>> parse_count("1e6"), parse_count("10M"), parse_count("20k"), parse_count("1_000"), parse_count("-3")
+    (1000000, 10000000, 20000, 1000, -3)
+    """
+    raw = text.strip().replace("_", "")
+    scale = _COUNT_SUFFIXES.get(raw[-1:].lower(), 1) if raw else 1
+    body = raw[:-1] if scale != 1 else raw
+    try:
+        return int(body) * scale
+    except ValueError:
+        pass
+    try:
+        value = Decimal(body) * scale
+    except InvalidOperation:
+        raise argparse.ArgumentTypeError(f"expected an integer (e.g. 1000000, 1e6, 1M), got {text!r}") \
+            from None
+    if not value.is_finite() or value != value.to_integral_value():
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}")
+    return int(value)
+
+
 def build_parser(prog: str = "python -m fpo_ref.deep.train") -> argparse.ArgumentParser:
     """An ``argparse`` parser with one flag per config field, help from the field docs."""
     p = argparse.ArgumentParser(
@@ -268,7 +298,7 @@ def build_parser(prog: str = "python -m fpo_ref.deep.train") -> argparse.Argumen
             elif kind == tuple[int, ...]:
                 kwargs.update(type=int, nargs="+", metavar="N")
             elif kind in (int, int | None):
-                kwargs.update(type=int)
+                kwargs.update(type=parse_count)
             elif kind in (float, float | None):
                 kwargs.update(type=float)
             else:

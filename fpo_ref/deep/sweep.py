@@ -644,7 +644,7 @@ def _cpu_count() -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from fpo_ref.deep.config import ALGOS
+    from fpo_ref.deep.config import ALGOS, parse_count
 
     p = argparse.ArgumentParser(
         prog="python -m fpo_ref.deep.sweep",
@@ -655,7 +655,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="environment ids; 'paper' stands for the paper's 14 tasks (Sec. 5.1, Table 2)")
     p.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS, help="algorithms")
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4], help="seeds (the paper: 5)")
-    p.add_argument("--total-steps", type=int, default=None,
+    p.add_argument("--total-steps", type=parse_count, default=None,
                    help="environment steps per run (None: train's default, Table 1's 10M)")
     p.add_argument("--out", type=Path, default=Path("runs"), help="sweep folder DIR")
     p.add_argument("--tag", default=None, help="ablation variant name: folders <algo>-<tag>-seed<N>")
