@@ -36,11 +36,22 @@ CHECKPOINT_NAME = "checkpoint.pt"
 SNAPSHOT_DIR = "snapshots"
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` so that a reader sees the old file or the new one, never a mix."""
+    """Write ``data`` to ``path`` so that a reader sees the old file or the new one, never a mix.
+
+    The file gets the mode an ordinary ``open(path, "w")`` would give it (``0o666`` less the umask),
+    not ``mkstemp``'s private ``0o600``, so that run folders are readable as the user's umask allows.
+    """
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
     try:
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()

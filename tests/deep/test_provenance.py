@@ -49,3 +49,17 @@ def test_bad_files_and_events_are_refused(tmp_path):
         provenance.read_provenance(tmp_path)
     with pytest.raises(ValueError, match="event must be"):
         provenance.provenance_record("restart", 0, 1)
+
+
+def test_run_files_take_the_umask_not_mkstemps_private_mode(tmp_path):
+    import os
+    import stat
+
+    old = os.umask(0o022)
+    try:
+        run = tmp_path / "run"
+        assert main(["--run-dir", str(run), "--total-steps", "40", *TINY]) == 0
+    finally:
+        os.umask(old)
+    for name in ("config.json", "progress.csv", "checkpoint.pt", provenance.PROVENANCE_NAME):
+        assert stat.S_IMODE((run / name).stat().st_mode) == 0o644, name

@@ -107,7 +107,7 @@ def test_bad_flag_type_is_rejected_by_the_parser(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["--total-steps", "many"])
     assert exc.value.code == 2
-    assert "invalid int value" in capsys.readouterr().err
+    assert "--total-steps: expected an integer" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("algo", ["fpo", "ppo", "ppo_lag"])
