@@ -47,7 +47,7 @@ from fpo_ref.deep.config import (
 from fpo_ref.deep.provenance import append_provenance, provenance_record
 from fpo_ref.deep.rollout import collect
 
-__all__ = ["CSV_FIELDS", "main", "make_vector_env", "train"]
+__all__ = ["CSV_FIELDS", "epoch_line", "main", "make_vector_env", "train"]
 
 #: Columns of progress.csv, in order. The timing columns (``time``, ``sps``) are the only ones
 #: that differ between two runs with the same seed.
@@ -67,6 +67,44 @@ def make_vector_env(env_id: str, num_envs: int, kind: str = "native"):
     from fpo_ref.deep.envs.vector import make_training_vec_env
 
     return make_training_vec_env(env_id, num_envs, kind)
+
+
+def _minutes(seconds: float) -> str:
+    """``h:mm`` of a duration (``--:--`` when unknown)."""
+    if not math.isfinite(seconds) or seconds < 0:
+        return "--:--"
+    minutes = round(seconds / 60)
+    return f"{minutes // 60}:{minutes % 60:02d}"
+
+
+def epoch_line(row: dict, epoch: int, n_epochs: int, algo: str, lam_out: bool, elapsed: float,
+               epochs_this_session: int) -> str:
+    """The line printed after each epoch: progress, the epoch's statistics for ``algo``, time.
+
+    The ETA is the mean wall time of the epochs this process has trained (rollout, update, logging
+    and checkpoint) times the epochs left. FPO's line shows the feasible share and ``beta`` (and
+    ``lam_out`` with the released variant), PPO-Lag's the multiplier, PPO's neither.
+
+    >>> row = {"env_steps": 40000, "ep_return": 12.5, "ep_cost": 3.0, "feasible_share": 0.9, "beta": 0.01,
+    ...        "multiplier": 0.2, "lam_out": 0.0, "approx_kl": 0.005, "sps": 2000.0}
+    >>> line = epoch_line(row, 1, 4, "ppo", False, 600.0, 2)  # 2 epochs in 10 min, 2 to go
+    >>> line.split("  ")[-3:], "beta" in line or "lambda" in line
+    (['2000 steps/s', 'elapsed 0:10', 'ETA 0:10'], False)
+    >>> "lambda 0.2000" in epoch_line(row, 1, 4, "ppo_lag", False, 600.0, 2)
+    True
+    """
+    parts = [f"epoch {epoch + 1}/{n_epochs}", f"steps {row['env_steps']}", f"return {row['ep_return']:9.2f}",
+             f"cost {row['ep_cost']:7.2f}"]
+    if algo == "fpo":
+        parts += [f"feasible {row['feasible_share']:.2f}", f"beta {row['beta']:.4f}"]
+        if lam_out:
+            parts.append(f"lam_out {row['lam_out']:.4f}")
+    elif algo == "ppo_lag":
+        parts.append(f"lambda {row['multiplier']:.4f}")
+    per_epoch = elapsed / epochs_this_session if epochs_this_session > 0 else float("nan")
+    parts += [f"kl {row['approx_kl']:.4f}", f"{row['sps']:4.0f} steps/s", f"elapsed {_minutes(elapsed)}",
+              f"ETA {_minutes(per_epoch * (n_epochs - epoch - 1))}"]
+    return "  ".join(parts)
 
 
 def _epoch_seeds(seed: int, epoch: int, num_envs: int) -> list[int]:
@@ -158,6 +196,7 @@ def train(cfg: Config, resume: bool = False, out=sys.stdout) -> Path:
     if show and start_epoch:
         print(f"resuming {run_dir} at epoch {start_epoch} ({env_steps} steps done)", file=out, flush=True)
 
+    session_start = time.perf_counter()
     try:
         for epoch in range(start_epoch, n_epochs):
             t0 = time.perf_counter()
@@ -209,12 +248,9 @@ def train(cfg: Config, resume: bool = False, out=sys.stdout) -> Path:
                     "numpy_rng": rng.bit_generator.state, "config": config_to_dict(cfg),
                 })
             if show:
-                print(f"\repoch {epoch + 1}/{n_epochs}  steps {env_steps}  return {row['ep_return']:9.2f}  "
-                      f"cost {row['ep_cost']:7.2f}  feasible {row['feasible_share']:.2f}  "
-                      f"beta {row['beta']:.4f}  lambda {row['multiplier']:.4f}  "
-                      + (f"lam_out {row['lam_out']:.4f}  " if agent.lam_out is not None else "")
-                      + f"kl {row['approx_kl']:.4f}  "
-                      f"{row['sps']:6.0f} steps/s", file=out, flush=True)
+                print("\r" + epoch_line(row, epoch, n_epochs, run.algo, agent.lam_out is not None,
+                                         time.perf_counter() - session_start, epoch + 1 - start_epoch),
+                      file=out, flush=True)
     finally:
         writer.close()
         envs.close()

@@ -55,3 +55,4 @@ def test_resume_with_another_total_is_refused_and_changes_nothing(tmp_path, caps
     assert "would change the run" in capsys.readouterr().err
     assert _digest(run) == before
     assert json.loads((run / "config.json").read_text(encoding="utf-8"))["run"]["total_steps"] == 8
+
