@@ -209,10 +209,15 @@ def train(cfg: Config, resume: bool = False, out=sys.stdout) -> Path:
             # Rollout.
             def on_step(t: int, stats, epoch=epoch, horizon=horizon, t0=t0, done=env_steps) -> None:
                 if show and out.isatty() and (t % 50 == 0 or t == horizon):
-                    sps = t * run.num_envs / max(time.perf_counter() - t0, 1e-9)
-                    left = (run.total_steps - done - t * run.num_envs) / max(sps, 1e-9)
+                    now = time.perf_counter()
+                    sps = t * run.num_envs / max(now - t0, 1e-9)
+                    if epoch > start_epoch:  # whole epochs measured: rollout, update, logging, checkpoint
+                        per_epoch = (t0 - session_start) / (epoch - start_epoch)
+                        left = per_epoch * (n_epochs - epoch) - (now - t0)
+                    else:  # the first epoch of this process: stepping only, until an epoch is measured
+                        left = (run.total_steps - done - t * run.num_envs) / max(sps, 1e-9)
                     print(f"\repoch {epoch + 1}/{n_epochs} step {t}/{horizon} {sps:7.0f} steps/s "
-                          f"ETA {left / 60:6.1f} min  return {stats.mean('returns'):8.2f} "
+                          f"ETA {_minutes(left)}  return {stats.mean('returns'):8.2f} "
                           f"cost {stats.mean('costs'):7.2f}", end="", file=out, flush=True)
 
             rollout, stats = collect(envs, agent, horizon, _epoch_seeds(run.seed, epoch, run.num_envs),
