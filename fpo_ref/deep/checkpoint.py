@@ -23,6 +23,7 @@ import torch
 __all__ = [
     "CHECKPOINT_NAME",
     "SNAPSHOT_DIR",
+    "UnreadableRunFile",
     "atomic_write_bytes",
     "is_snapshot_epoch",
     "list_snapshots",
@@ -78,11 +79,25 @@ def save_checkpoint(run_dir: Path, state: dict[str, Any]) -> Path:
     return path
 
 
+class UnreadableRunFile(ValueError):
+    """A run folder's file exists but cannot be read (truncated, not what its name says)."""
+
+
 def load_checkpoint(run_dir: Path) -> dict[str, Any]:
+    """The checkpoint of ``run_dir``; ``UnreadableRunFile`` (a ``ValueError``) naming the file when it
+    is truncated or not a checkpoint, ``FileNotFoundError`` when there is none."""
     path = Path(run_dir) / CHECKPOINT_NAME
     if not path.exists():
         raise FileNotFoundError(f"no checkpoint at {path}")
-    return torch.load(path, map_location="cpu", weights_only=False)
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:  # torch raises RuntimeError, EOFError, UnpicklingError, ... for a bad file
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise UnreadableRunFile(f"{path} cannot be read as a checkpoint ({reason}); it is truncated or "
+                                "not a checkpoint") from None
+    if not isinstance(state, dict) or "epoch" not in state:
+        raise UnreadableRunFile(f"{path} is not a training checkpoint (no epoch counter)")
+    return state
 
 
 def is_snapshot_epoch(epochs_done: int) -> bool:

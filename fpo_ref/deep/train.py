@@ -29,6 +29,7 @@ from fpo_ref.deep.agent import Agent, TrainingDiverged
 from fpo_ref.deep.allocator import tune_allocator
 from fpo_ref.deep.checkpoint import (
     CHECKPOINT_NAME,
+    UnreadableRunFile,
     atomic_write_bytes,
     is_snapshot_epoch,
     load_checkpoint,
@@ -270,8 +271,14 @@ def main(argv: list[str] | None = None) -> int:
         if args.resume:
             if not (Path(args.resume) / CHECKPOINT_NAME).exists():
                 raise ConfigError(f"--resume: no checkpoint in {args.resume}")
-            saved = (Path(args.resume) / "config.json").read_text(encoding="utf-8")
-            cfg = config_from_dict(json.loads(saved), saved=True)
+            config_path = Path(args.resume) / "config.json"
+            if not config_path.is_file():
+                raise ConfigError(f"--resume: {args.resume} has a checkpoint but no config.json")
+            try:
+                saved = json.loads(config_path.read_text(encoding="utf-8"))
+            except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+                raise ConfigError(f"--resume: {config_path} is not valid JSON ({exc})") from None
+            cfg = config_from_dict(saved, saved=True)
             # The run continues in DIR, wherever it was started from (its run_dir may be relative).
             cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, run_dir=str(args.resume)))
             total = vars(args).get("run.total_steps")
@@ -284,11 +291,13 @@ def main(argv: list[str] | None = None) -> int:
         else:
             cfg = resolve(config_from_args(args))
             run_dir = cfg.run.run_dir
+            if Path(run_dir).exists() and not Path(run_dir).is_dir():
+                raise ConfigError(f"--run-dir {run_dir} is a file, not a folder")
             if (Path(run_dir) / CHECKPOINT_NAME).exists():
                 raise ConfigError(f"{run_dir} already holds a run; continue it with --resume "
                                   f"{run_dir} or choose another --run-dir")
             train(cfg)
-    except ConfigError as exc:
+    except (ConfigError, UnreadableRunFile) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except TrainingDiverged as exc:

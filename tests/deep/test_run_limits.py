@@ -56,3 +56,40 @@ def test_resume_with_another_total_is_refused_and_changes_nothing(tmp_path, caps
     assert _digest(run) == before
     assert json.loads((run / "config.json").read_text(encoding="utf-8"))["run"]["total_steps"] == 8
 
+
+
+def _finished_run(tmp_path: Path) -> Path:
+    run = tmp_path / "run"
+    assert main(["--run-dir", str(run), "--total-steps", "8", "--steps-per-epoch", "4", "--num-envs", "2",
+                 *TINY]) == 0
+    return run
+
+
+def _truncate(path: Path) -> None:
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+@pytest.mark.parametrize("damage,message", [
+    (lambda run: _truncate(run / "checkpoint.pt"), "cannot be read as a checkpoint"),
+    (lambda run: (run / "checkpoint.pt").write_bytes(b"not a checkpoint"), "cannot be read as a checkpoint"),
+    (lambda run: _truncate(run / "config.json"), "is not valid JSON"),
+    (lambda run: (run / "config.json").unlink(), "has a checkpoint but no config.json"),
+])
+def test_resume_of_a_damaged_folder_is_one_line_exit_2_and_changes_nothing(tmp_path, capsys, damage, message):
+    run = _finished_run(tmp_path)
+    damage(run)
+    capsys.readouterr()
+    before = _digest(run)
+    assert main(["--resume", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert _digest(run) == before
+
+
+def test_a_run_dir_that_is_a_file_is_refused(tmp_path, capsys):
+    target = tmp_path / "a-file"
+    target.write_text("x", encoding="utf-8")
+    assert main(["--run-dir", str(target), "--total-steps", "8", "--steps-per-epoch", "4", "--num-envs", "2",
+                 *TINY]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
+    assert target.read_text(encoding="utf-8") == "x"
