@@ -3,7 +3,7 @@
     python benchmarks/rollout_step.py                              # Hopper, Table 1's 20 envs
     python benchmarks/rollout_step.py --env SafetyPointGoal1-v0    # a navigation task (obs 60, act 2)
     python benchmarks/rollout_step.py --max-episode-steps 1000     # a policy whose episodes last
-    PYTHONPATH=/work/base-21ff11c python benchmarks/rollout_step.py   # an older checkout, same env
+    PYTHONPATH=build/bit_identity/21ff11c233f7 python benchmarks/rollout_step.py  # an older checkout
 
 Runs ``fpo_ref.deep.rollout.collect`` for ``--steps`` vector steps on Gymnasium's ``SyncVectorEnv``
 of the task (same-step autoreset, the episode limit ``--max-episode-steps``), with a freshly

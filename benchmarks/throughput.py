@@ -175,25 +175,11 @@ def vector_rate(env_id: str, kind: str, actions: list[np.ndarray], seed: int = 0
 
 def physics_rate(env_id: str, actions: list[np.ndarray], dones: list[np.ndarray], seed: int = 0) -> float:
     """env-steps/s of ``mj_step`` alone on fresh ``MjData`` of the task (resets where ``dones``, untimed)."""
-    import mujoco
-
-    from fpo_ref.deep.envs import make_env
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from profile_epoch import physics_time  # the one physics-only loop of the benchmarks
 
     n = actions[0].shape[0]
-    envs = [make_env(env_id).unwrapped for _ in range(n)]
-    for i, env in enumerate(envs):
-        env.reset(seed=seed + i)
-    skip = int(envs[0].frame_skip)
-    total = 0.0
-    for act, done in zip(actions, dones, strict=True):
-        t0 = time.perf_counter()
-        for i, env in enumerate(envs):
-            env.data.ctrl[:] = act[i]
-            mujoco.mj_step(env.model, env.data, skip)
-        total += time.perf_counter() - t0
-        for i in np.flatnonzero(done):
-            envs[i].reset()
-    return len(actions) * n / total
+    return len(actions) * n / physics_time(env_id, actions, dones, [seed + i for i in range(n)])
 
 
 def _train_rates(code: str, env_id: str, epochs: int = 4) -> tuple[float, list[float]]:

@@ -2,7 +2,7 @@
 
     python benchmarks/update_step.py                              # Hopper: obs 11, act 3, minibatch 4000
     python benchmarks/update_step.py --obs-dim 60 --act-dim 2 --batch 20000   # navigation tasks
-    python benchmarks/update_step.py --compare /work/base-21ff11c --rounds 4  # against another checkout
+    python benchmarks/update_step.py --compare build/bit_identity/21ff11c233f7 --rounds 4  # another checkout
     python benchmarks/update_step.py --profile                    # where the time goes, by operation
 
 An epoch of ``--envs`` x ``--horizon`` samples (Table 1: 20 x 1000) is drawn from the agent's own
