@@ -4,14 +4,21 @@ VENV := .venv
 PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
 STAMP := $(VENV)/.installed
+# PyTorch's CPU wheel index: torch (pinned in constraints.txt) is installed from it when it answers, so
+# that pip takes the CPU build instead of PyPI's CUDA build and its GBs of nvidia-* packages; when it does
+# not answer (or TORCH_INDEX_URL is empty) torch comes from pip's usual sources (PIP_INDEX_URL,
+# PIP_FIND_LINKS, pip.conf) and tools/torch_index.py says so in one line.
+TORCH_INDEX_URL ?= https://download.pytorch.org/whl/cpu
 
 .PHONY: setup test test-slow test-sg-physics lint train demo bench clean
 
 setup: $(STAMP)
 
-$(STAMP): pyproject.toml constraints.txt
+$(STAMP): pyproject.toml constraints.txt tools/torch_index.py
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install --upgrade pip
+	TORCH_INDEX_URL='$(TORCH_INDEX_URL)' $(PY) tools/torch_index.py > $(VENV)/torch-index.args
+	$(PIP) install -c constraints.txt $$(cat $(VENV)/torch-index.args) torch
 	$(PIP) install -c constraints.txt -e '.[test]'
 	touch $(STAMP)
 
