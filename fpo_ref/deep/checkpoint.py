@@ -9,10 +9,20 @@ Snapshots keep the feasibility critic ``F_phi`` and the observation normaliser o
 plots of the learned feasible region over training (Figure 3): ``snapshots/epoch-<K>.pt`` after
 ``K`` epochs, for ``K`` in 1, 2, 5, 10, 20, 50, 100, ... (:func:`is_snapshot_epoch`) and after the
 last epoch.
+
+Reading a run folder goes through :func:`load_checkpoint`, :func:`load_snapshot` and
+:func:`read_config_json`: a file that exists but cannot be read (truncated, not what its name says)
+is an :class:`UnreadableRunFile` whose message names the file, so that every command that reads run
+folders answers a damaged one with one line. ``.pt`` files are read with ``torch.load(...,
+weights_only=True)``, torch's restricted unpickler, which builds tensors, dicts, lists, tuples,
+strings and numbers and refuses every other class: a checkpoint holds nothing else (the numpy
+generator's state, ``bit_generator.state``, is a dict of Python ints and strings), so no class is
+allow-listed (:data:`SAFE_GLOBALS`), and a file that would need one is refused, not executed.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -20,8 +30,12 @@ from typing import Any
 
 import torch
 
+from fpo_ref.deep.config import Config, config_from_dict
+
 __all__ = [
     "CHECKPOINT_NAME",
+    "CONFIG_NAME",
+    "SAFE_GLOBALS",
     "SNAPSHOT_DIR",
     "UnreadableRunFile",
     "atomic_write_bytes",
@@ -29,12 +43,19 @@ __all__ = [
     "list_snapshots",
     "load_checkpoint",
     "load_snapshot",
+    "read_config",
+    "read_config_json",
     "save_checkpoint",
     "save_snapshot",
 ]
 
 CHECKPOINT_NAME = "checkpoint.pt"
+CONFIG_NAME = "config.json"
 SNAPSHOT_DIR = "snapshots"
+#: Classes that checkpoints and snapshots may hold beyond what ``torch.load(weights_only=True)``
+#: builds by itself. None: every state saved here is tensors, containers, strings and numbers (a
+#: test loads every ``.pt`` file under ``results/`` with this loader).
+SAFE_GLOBALS: tuple[type, ...] = ()
 
 
 def _umask() -> int:
@@ -83,21 +104,69 @@ class UnreadableRunFile(ValueError):
     """A run folder's file exists but cannot be read (truncated, not what its name says)."""
 
 
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def _load_pt(path: Path, what: str) -> Any:
+    """``torch.load`` of ``path`` with the restricted unpickler; ``UnreadableRunFile`` naming it."""
+    try:
+        with torch.serialization.safe_globals(list(SAFE_GLOBALS)):
+            return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises RuntimeError, EOFError, UnpicklingError, ... for a bad file
+        raise UnreadableRunFile(f"{path} cannot be read as a {what} ({_first_line(exc)}); it is truncated "
+                                f"or not a {what}") from None
+
+
 def load_checkpoint(run_dir: Path) -> dict[str, Any]:
     """The checkpoint of ``run_dir``; ``UnreadableRunFile`` (a ``ValueError``) naming the file when it
     is truncated or not a checkpoint, ``FileNotFoundError`` when there is none."""
     path = Path(run_dir) / CHECKPOINT_NAME
     if not path.exists():
         raise FileNotFoundError(f"no checkpoint at {path}")
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as exc:  # torch raises RuntimeError, EOFError, UnpicklingError, ... for a bad file
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise UnreadableRunFile(f"{path} cannot be read as a checkpoint ({reason}); it is truncated or "
-                                "not a checkpoint") from None
-    if not isinstance(state, dict) or "epoch" not in state:
-        raise UnreadableRunFile(f"{path} is not a training checkpoint (no epoch counter)")
+    state = _load_pt(path, "checkpoint")
+    if not isinstance(state, dict) or "epoch" not in state or "agent" not in state:
+        raise UnreadableRunFile(f"{path} is not a training checkpoint (no epoch counter or agent state)")
     return state
+
+
+def read_config_json(run_dir: Path) -> dict[str, Any]:
+    """The parsed ``config.json`` of ``run_dir``, a JSON object of objects (one per config group).
+
+    ``UnreadableRunFile`` naming the file when it is not UTF-8 JSON (a truncated file) or not an
+    object of objects, and when it is missing from a folder that has a checkpoint (the checkpoint
+    cannot be used without the config it was trained with); ``FileNotFoundError`` when the folder has
+    neither.
+    """
+    run_dir = Path(run_dir)
+    path = run_dir / CONFIG_NAME
+    if not path.is_file():
+        if (run_dir / CHECKPOINT_NAME).exists():
+            raise UnreadableRunFile(f"{run_dir} has a checkpoint but no {CONFIG_NAME}")
+        raise FileNotFoundError(f"{run_dir} is not a run folder (no {CONFIG_NAME})")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise UnreadableRunFile(f"{path} is not valid JSON ({_first_line(exc)}); it is truncated or "
+                                "not a run config") from None
+    if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()) \
+            or not isinstance(data.get("run"), dict):
+        raise UnreadableRunFile(f"{path} is not a run config (expected an object of option groups "
+                                "with a 'run' group)")
+    return data
+
+
+def read_config(run_dir: Path) -> Config:
+    """The recorded (unresolved) config of ``run_dir``: :func:`read_config_json` read with
+    ``config_from_dict(..., saved=True)``; ``UnreadableRunFile`` naming the file when its options are
+    not this version's (an unknown option, a value of the wrong kind)."""
+    data = read_config_json(run_dir)
+    try:
+        return config_from_dict(data, saved=True)
+    except (TypeError, ValueError) as exc:  # ConfigError is a ValueError
+        raise UnreadableRunFile(f"{Path(run_dir) / CONFIG_NAME} is not a config of this version "
+                                f"({_first_line(exc)})") from None
 
 
 def is_snapshot_epoch(epochs_done: int) -> bool:
@@ -142,4 +211,7 @@ def load_snapshot(run_dir: Path, epochs_done: int) -> dict[str, Any]:
     if not path.exists():
         have = ", ".join(map(str, list_snapshots(run_dir))) or "none"
         raise FileNotFoundError(f"no snapshot after {epochs_done} epochs in {run_dir} (it has: {have})")
-    return torch.load(path, map_location="cpu", weights_only=False)
+    state = _load_pt(path, "snapshot")
+    if not isinstance(state, dict) or not {"f", "norm", "env_steps"} <= state.keys():
+        raise UnreadableRunFile(f"{path} is not a snapshot (no f, norm or env_steps)")
+    return state

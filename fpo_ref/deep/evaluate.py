@@ -3,7 +3,8 @@
 Loads ``DIR/checkpoint.pt`` and its ``config.json``, runs ``N`` episodes with deterministic
 actions (the Gaussian's mean) and ``N`` with stochastic ones (sampled), and prints the mean and
 standard deviation of the episode return and cost for each. Observations are normalised with the
-checkpoint's frozen statistics.
+checkpoint's frozen statistics. A damaged run folder (a truncated ``checkpoint.pt`` or
+``config.json``, a checkpoint without ``config.json``) is one line naming the file and exit code 2.
 
 ``--video`` also renders one deterministic episode offscreen and writes it to ``DIR/video.mp4``
 (when an ffmpeg writer for imageio is installed) or ``DIR/video.gif`` (Pillow; every k-th frame, at
@@ -15,7 +16,6 @@ the ``fixedfar`` camera, which sees the whole arena.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -25,8 +25,8 @@ import numpy as np
 import torch
 
 from fpo_ref.deep.agent import Agent
-from fpo_ref.deep.checkpoint import load_checkpoint
-from fpo_ref.deep.config import ConfigError, config_from_dict, resolve
+from fpo_ref.deep.checkpoint import UnreadableRunFile, load_checkpoint, read_config
+from fpo_ref.deep.config import ConfigError, resolve
 
 __all__ = ["evaluate", "main", "record_video"]
 
@@ -38,9 +38,7 @@ def evaluate(run_dir: Path, episodes: int, seed: int = 12345) -> dict[str, dict[
     """Mean/std of return and cost over ``episodes`` episodes, deterministic and stochastic."""
     from fpo_ref.deep.envs import make_env
 
-    cfg = resolve(config_from_dict(json.loads((Path(run_dir) / "config.json").read_text(encoding="utf-8")),
-                                        saved=True))
-    ckpt = load_checkpoint(Path(run_dir))
+    cfg, ckpt = _load_agent(run_dir)
     env = make_env(cfg.run.env)
     obs_dim = env.observation_space.shape[0]
     act_dim = env.action_space.shape[0]
@@ -75,8 +73,9 @@ def evaluate(run_dir: Path, episodes: int, seed: int = 12345) -> dict[str, dict[
 
 
 def _load_agent(run_dir: Path):
-    cfg = resolve(config_from_dict(json.loads((Path(run_dir) / "config.json").read_text(encoding="utf-8")),
-                                        saved=True))
+    """The run's resolved config and checkpoint; ``UnreadableRunFile`` / ``FileNotFoundError`` naming
+    the file when either is damaged or missing (checked before anything is built or written)."""
+    cfg = resolve(read_config(Path(run_dir)))
     ckpt = load_checkpoint(Path(run_dir))
     return cfg, ckpt
 
@@ -180,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
         _default_gl()
     try:
         res = evaluate(args.run_dir, args.episodes, args.seed)
-    except (FileNotFoundError, ConfigError) as exc:
+    except (FileNotFoundError, ConfigError, UnreadableRunFile) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(f"{'mode':<14} {'return':>22} {'cost':>18}")

@@ -23,13 +23,13 @@ Where the numbers come from:
 * objects: ``env.unwrapped.layout()``, and the area: ``env.unwrapped.placement_extents``.
 
 Only FPO runs on navigation tasks qualify (PPO-Lagrangian's critic is a cost value, and velocity
-tasks have no positions to plot over); anything else is refused with a message.
+tasks have no positions to plot over); anything else is refused with a message, and so is a damaged
+run folder (a truncated ``config.json``, checkpoint or snapshot names the file; nothing is written).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from collections.abc import Callable, Sequence
@@ -40,7 +40,13 @@ from typing import Any
 import numpy as np
 import torch
 
-from fpo_ref.deep.checkpoint import CHECKPOINT_NAME, list_snapshots, load_checkpoint, load_snapshot
+from fpo_ref.deep.checkpoint import (
+    CHECKPOINT_NAME,
+    list_snapshots,
+    load_checkpoint,
+    load_snapshot,
+    read_config,
+)
 
 __all__ = ["FeasibleRegion", "NotNavigationError", "feasible_region", "main", "plot_feasible_region"]
 
@@ -103,15 +109,11 @@ def feasible_region(run_dir: Path, epochs: Sequence[str | int] | None = None, gr
     offer :data:`NAVIGATION_API` on ``env.unwrapped``.
     """
     from fpo_ref.deep.agent import Agent
-    from fpo_ref.deep.config import config_from_dict
 
     run_dir = Path(run_dir)
     if grid < 2:
         raise ValueError(f"grid must be at least 2, got {grid}")
-    cfg_path = run_dir / "config.json"
-    if not cfg_path.exists():
-        raise FileNotFoundError(f"no config.json in {run_dir}")
-    cfg = config_from_dict(json.loads(cfg_path.read_text(encoding="utf-8")), saved=True)
+    cfg = read_config(run_dir)
     if cfg.run.algo != "fpo":
         raise NotNavigationError(f"{run_dir} is a {cfg.run.algo} run; only FPO learns a feasibility "
                                  "function F_phi")
@@ -125,6 +127,7 @@ def feasible_region(run_dir: Path, epochs: Sequence[str | int] | None = None, gr
     for e in epochs:
         if e != "last" and not (e.isdigit() and int(e) >= 1):
             raise ValueError(f"an epoch is a positive epoch count or 'last', got {e!r}")
+    states = [_critic_state(run_dir, e) for e in epochs]  # a damaged file is named before the env is built
 
     env = (make_env or _default_make_env)(cfg.run.env)
     try:
@@ -146,8 +149,7 @@ def feasible_region(run_dir: Path, epochs: Sequence[str | int] | None = None, gr
     agent = Agent(obs_dim, act_dim, cfg, torch.Generator().manual_seed(0))
     agent.eval()
     values, steps = [], []
-    for e in epochs:
-        f_state, norm_state, env_steps = _critic_state(run_dir, e)
+    for f_state, norm_state, env_steps in states:
         agent.f.load_state_dict(f_state)
         agent.norm.load_state_dict(norm_state)
         with torch.no_grad():

@@ -16,6 +16,10 @@ into ``--out`` (default ``DIR/report``):
   curves, and their last-10% means per task and algorithm;
 * ``README.md``: what each file is, the command that wrote them, and which runs were used.
 
+A run folder whose ``config.json`` is damaged (truncated, not a run config) or missing beside a
+``checkpoint.pt`` is an error naming the file, and nothing is written; ``checkpoint.pt`` itself is
+not read.
+
 The rules (also in ``docs/algorithm.md``, "Experiment reports"):
 
 * **Algorithm column.** The run folder's name without ``-seed<N>``: ``fpo``, ``ppo``, ``ppo_lag``, or
@@ -42,7 +46,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import re
 import shlex
@@ -188,12 +191,24 @@ def _column(rows: list[dict[str, str]], name: str) -> np.ndarray:
     return np.array([num(r.get(name, "")) for r in rows], dtype=np.float64)
 
 
+#: The ``run`` options of ``config.json`` that the report reads (a run folder written by another
+#: program, e.g. OmniSafe's side of a comparison, need have no others).
+RUN_KEYS = {"env": str, "algo": str, "seed": int, "total_steps": int, "steps_per_epoch": int}
+
+
 def load_run(path: Path) -> Run:
-    """The run in folder ``path`` (``config.json`` and ``progress.csv``)."""
-    cfg = json.loads((path / "config.json").read_text(encoding="utf-8"))
+    """The run in folder ``path`` (``config.json`` and ``progress.csv``); ``UnreadableRunFile`` naming
+    ``config.json`` when it is damaged or lacks one of :data:`RUN_KEYS`."""
+    from fpo_ref.deep.checkpoint import CONFIG_NAME, UnreadableRunFile, read_config_json
+
+    run = read_config_json(path)["run"]
+    for key, kind in RUN_KEYS.items():
+        value = run.get(key)
+        wrong_kind = not isinstance(value, kind) or isinstance(value, bool)
+        if wrong_kind or (key in ("total_steps", "steps_per_epoch") and value <= 0):
+            raise UnreadableRunFile(f"{path / CONFIG_NAME} is not a run config (run.{key} is {value!r})")
     with open(path / "progress.csv", newline="", encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
-    run = cfg["run"]
     m = _SEED.match(path.name)
     label = m["label"] if m else run["algo"]
     return Run(path=path, env=run["env"], label=label, algo=run["algo"], seed=int(run["seed"]),
@@ -204,9 +219,18 @@ def load_run(path: Path) -> Run:
 
 
 def load_runs(root: Path) -> list[Run]:
-    """Every run folder under ``root``; two folders with one (task, algorithm, seed) are an error."""
-    runs = [load_run(p.parent) for p in sorted(Path(root).rglob("progress.csv"))
-            if (p.parent / "config.json").exists()]
+    """Every run folder under ``root`` (a folder with ``config.json`` and ``progress.csv``); two folders
+    with one (task, algorithm, seed) are an error, and so is a folder with a checkpoint but no
+    ``config.json`` (``UnreadableRunFile``). ``checkpoint.pt`` is not read: the report's numbers
+    come from ``progress.csv``."""
+    from fpo_ref.deep.checkpoint import CHECKPOINT_NAME, CONFIG_NAME, UnreadableRunFile
+
+    root = Path(root)
+    for ckpt in sorted(root.rglob(CHECKPOINT_NAME)):
+        if not (ckpt.parent / CONFIG_NAME).exists():
+            raise UnreadableRunFile(f"{ckpt.parent} has a checkpoint but no {CONFIG_NAME}")
+    runs = [load_run(p.parent) for p in sorted(root.rglob("progress.csv"))
+            if (p.parent / CONFIG_NAME).exists()]
     seen: dict[tuple[str, str, int], Path] = {}
     for run in runs:
         key = (run.env, run.label, run.seed)
@@ -550,9 +574,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = p.parse_args(argv)
     out = args.out if args.out is not None else args.dir / "report"
     command = shlex.join(["python", "-m", "fpo_ref.deep.report", *(sys.argv[1:] if argv is None else argv)])
+    from fpo_ref.deep.checkpoint import UnreadableRunFile
+
     try:
         res = write_report(args.dir, out, args.include_incomplete, command)
-    except (ReportError, FileNotFoundError, json.JSONDecodeError) as exc:
+    except (ReportError, FileNotFoundError, UnreadableRunFile) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(table_markdown(res["cells"]), end="")

@@ -32,7 +32,10 @@ State of a run folder, decided before anything is started (:func:`inspect_run`):
 * *complete*: the checkpoint's epoch counter says the last epoch, ``ceil(total_steps /
   steps_per_epoch) - 1``, is done (train always checkpoints the last epoch); it is skipped;
 * *interrupted*: any earlier epoch; the run continues with ``train --resume``, which restarts from
-  the checkpoint and drops the ``progress.csv`` rows after it.
+  the checkpoint and drops the ``progress.csv`` rows after it;
+* *damaged*: a ``config.json`` or checkpoint that cannot be read (truncated, not what its name
+  says), or a checkpoint without ``config.json``; an error naming the file, one line per folder, and
+  nothing is started (``--status`` too).
 
 A run folder is locked (``flock`` on ``RUN/.sweep.lock``) by the process that runs it, and the lock is
 inherited by the train subprocess, so two sweeps over the same folder never run one run twice; a
@@ -43,7 +46,8 @@ continues where it stopped when it is started again with the same command.
 Backends. ``local`` (default): ``--jobs`` runs at a time (default: the CPUs this process may use).
 ``ray``: every run is a Ray task with ``num_cpus=1`` on a local Ray instance, or on the cluster at
 ``--address``; ``DIR`` must then be a shared filesystem path that every node sees under the same
-name. Ray is an optional extra: ``pip install 'fpo-ref[ray]'``.
+name. Ray is an optional extra: ``.venv/bin/python -m pip install -c constraints.txt -e '.[ray]'`` in
+the checkout.
 
 Progress view: a line when a run starts or ends, and every ``--refresh`` seconds a table with the
 counts of runs done / running / failed / pending and, per run, its environment steps and the last
@@ -228,23 +232,19 @@ def config_differences(saved: dict[str, Any], requested: dict[str, Any]) -> list
 
 def inspect_run(run_dir: Path, requested: dict[str, Any]) -> RunState:
     """Classify ``run_dir`` as fresh, interrupted or complete; :class:`RunMismatch` if it holds a
-    run with another config (see the module docstring for the rules)."""
-    from fpo_ref.deep.checkpoint import CHECKPOINT_NAME, load_checkpoint
+    run with another config, ``checkpoint.UnreadableRunFile`` naming the file if its ``config.json``
+    or checkpoint is damaged, or it has a checkpoint but no ``config.json`` (see the module docstring
+    for the rules)."""
+    from fpo_ref.deep.checkpoint import CHECKPOINT_NAME, CONFIG_NAME, load_checkpoint, read_config_json
 
     run_dir = Path(run_dir)
     run = requested["run"]
     n_epochs = math.ceil(run["total_steps"] / run["steps_per_epoch"])
-    cfg_path, ckpt_path = run_dir / "config.json", run_dir / CHECKPOINT_NAME
-    if cfg_path.exists():
-        try:
-            saved = json.loads(cfg_path.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as exc:
-            raise RunMismatch(f"{run_dir}: config.json is not valid JSON ({exc})") from None
-        diffs = config_differences(saved, requested)
+    ckpt_path = run_dir / CHECKPOINT_NAME
+    if (run_dir / CONFIG_NAME).exists() or ckpt_path.exists():
+        diffs = config_differences(read_config_json(run_dir), requested)  # UnreadableRunFile if damaged
         if diffs:
             raise RunMismatch(f"{run_dir} holds a run with another config: " + "; ".join(diffs))
-    elif ckpt_path.exists():
-        raise RunMismatch(f"{run_dir} has a checkpoint but no config.json; move it away")
     if not ckpt_path.exists():
         return RunState("fresh", 0, n_epochs, 0)
     ckpt = load_checkpoint(run_dir)
@@ -379,6 +379,8 @@ def execute_run(spec: RunSpec, requested: dict[str, Any], stop: threading.Event 
     ``RUN/.sweep.stop`` holds ``sweep_id`` (how a Ray driver stops tasks on other nodes), or when
     the caller is interrupted.
     """
+    from fpo_ref.deep.checkpoint import UnreadableRunFile
+
     run_dir = spec.run_dir
     run_dir.mkdir(parents=True, exist_ok=True)
     log = run_dir / LOG_NAME
@@ -396,7 +398,7 @@ def execute_run(spec: RunSpec, requested: dict[str, Any], stop: threading.Event 
         with _run_lock(run_dir) as lock:
             try:
                 state = inspect_run(run_dir, requested)
-            except RunMismatch as exc:
+            except (RunMismatch, UnreadableRunFile) as exc:
                 return RunOutcome("failed", None, str(exc))
             if state.kind == "complete":
                 return RunOutcome("complete", 0, "already complete")
@@ -427,7 +429,10 @@ def execute_run(spec: RunSpec, requested: dict[str, Any], stop: threading.Event 
                     raise
             if rc != 0:
                 return RunOutcome("failed", rc, f"train exited with status {rc}", log_tail(log))
-            after = inspect_run(run_dir, requested)
+            try:
+                after = inspect_run(run_dir, requested)
+            except UnreadableRunFile as exc:
+                return RunOutcome("failed", rc, f"train exited 0 but {exc}", log_tail(log))
             if after.kind != "complete":
                 return RunOutcome("failed", rc, f"train exited 0 but the checkpoint is at epoch "
                                   f"{after.epochs_done} of {after.n_epochs}", log_tail(log))
@@ -506,20 +511,24 @@ class Sweep:
 
     def inspect(self) -> list[RunSpec]:
         """Classify every folder (all mismatches in one error); returns the runs still to do."""
-        errors, todo = [], []
+        from fpo_ref.deep.checkpoint import UnreadableRunFile
+
+        errors, todo, mismatch = [], [], False
         for spec in self.specs:
             try:
                 state = inspect_run(spec.run_dir, self.requested[spec.name])
-            except RunMismatch as exc:
+            except (RunMismatch, UnreadableRunFile) as exc:
                 errors.append(str(exc))
+                mismatch = mismatch or isinstance(exc, RunMismatch)
                 continue
             if state.kind == "complete":
                 self.states[spec.name] = "done"
             else:  # a locked run is running in another process (another sweep, or its orphan)
                 self.states[spec.name] = "running" if lock_held(spec.run_dir) else "pending"
                 todo.append(spec)
-        if errors:
-            raise RunMismatch("\n".join(errors) + "\n(use another --out or --tag, or move those folders)")
+        if errors:  # one line per folder, and what to do about a config mismatch
+            hint = "\n(use another --out or --tag, or move those folders)" if mismatch else ""
+            raise RunMismatch("\n".join(errors) + hint)
         return todo
 
     def say(self, text: str) -> None:
@@ -663,7 +672,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="train options for every run, one shell-quoted string (with '=': "
                         "--train-args='--feasibility cvf'), or put them after '--'")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
-                   help="local process pool, or Ray tasks (pip install 'fpo-ref[ray]')")
+                   help="local process pool, or Ray tasks (the ray extra: pip install -e '.[ray]')")
     p.add_argument("--address", default=None, help="Ray cluster address (default: start a local instance)")
     p.add_argument("--jobs", type=int, default=_cpu_count(),
                    help="runs at a time (local backend; the CPUs of a local Ray instance)")
@@ -703,7 +712,8 @@ def main(argv: Sequence[str] | None = None, out=None) -> int:
         try:
             import ray  # noqa: F401
         except ImportError:
-            print("error: --backend ray needs Ray: pip install 'fpo-ref[ray]'", file=sys.stderr)
+            print("error: --backend ray needs Ray: pip install -c constraints.txt -e '.[ray]' in the "
+                  "checkout", file=sys.stderr)
             return 2
     skipped = len(specs) - len(todo)
     where = f"{args.jobs} at a time" if args.address is None else f"cluster {args.address}"

@@ -33,6 +33,7 @@ from fpo_ref.deep.checkpoint import (
     atomic_write_bytes,
     is_snapshot_epoch,
     load_checkpoint,
+    read_config,
     save_checkpoint,
     save_snapshot,
 )
@@ -41,7 +42,6 @@ from fpo_ref.deep.config import (
     ConfigError,
     build_parser,
     config_from_args,
-    config_from_dict,
     config_to_dict,
     resolve,
 )
@@ -271,14 +271,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.resume:
             if not (Path(args.resume) / CHECKPOINT_NAME).exists():
                 raise ConfigError(f"--resume: no checkpoint in {args.resume}")
-            config_path = Path(args.resume) / "config.json"
-            if not config_path.is_file():
-                raise ConfigError(f"--resume: {args.resume} has a checkpoint but no config.json")
-            try:
-                saved = json.loads(config_path.read_text(encoding="utf-8"))
-            except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-                raise ConfigError(f"--resume: {config_path} is not valid JSON ({exc})") from None
-            cfg = config_from_dict(saved, saved=True)
+            cfg = read_config(args.resume)
             # The run continues in DIR, wherever it was started from (its run_dir may be relative).
             cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, run_dir=str(args.resume)))
             total = vars(args).get("run.total_steps")
