@@ -163,7 +163,7 @@ class FPOConfig:
     feasibility: str = _f("cdf", "feasibility function: cdf (Definition 4) or cvf (a discounted cost "
                           "value function; the Sec. 4.2 comparison)")
     variant: str = _f("paper", "which FPO: paper (Sec. 4.4 as printed, sign-corrected) or released (the "
-                      "authors' released code, shared/notes/released_fpo.md): a preset of the switches "
+                      "authors' released code, docs/released_code.md): a preset of the switches "
                       "below that are not given, and of --cost-gamma; docs/algorithm.md compares them "
                       "(released was the safer on the navigation tasks tried)")
     clip_f_target: bool | None = _f(None, "clip the CDF regression target to [0, 1] (Sec. 4.2; paper: true, "
@@ -277,32 +277,66 @@ def parse_count(text: str) -> int:
 
 
 def build_parser(prog: str = "python -m fpo_ref.deep.train") -> argparse.ArgumentParser:
-    """An ``argparse`` parser with one flag per config field, help from the field docs."""
+    """An ``argparse`` parser with one flag per config field, help from the field docs.
+
+    Each flag's help ends with its default: the field's value, or, for a field that defaults to
+    ``None``, what resolves it (the task, Table 1; ``--variant``; ``--baseline-conventions``; ...)
+    unless its help already says so. Metavars are plain (``ENV``, ``N``, ``X``, ``BOOL``), and
+    ``--env`` lists the task ids.
+    """
+    from fpo_ref.deep.envs import known_env_ids  # local: keeps config importable without MuJoCo
+
+    resolved_by = {
+        **dict.fromkeys(_task_defaults("SafetyHopperVelocity-v1"), "per task, Table 1"),
+        **dict.fromkeys([*VARIANT_SWITCHES, "cost_gamma"], "per --variant"),
+        **dict.fromkeys([*BASELINE_SWITCHES, "init_log_std"], "per --baseline-conventions"),
+        "baseline_conventions": "per --algo and --variant",
+        "run_dir": "runs/<env>/<algo>-seed<seed>",
+    }
+
+    def shown(value: Any) -> str:
+        if isinstance(value, bool):
+            return str(value).lower()
+        if isinstance(value, tuple):
+            return " ".join(map(str, value))
+        return str(value)
+
+    def with_default(name: str, text: str, default: Any) -> str:
+        if default is not None:
+            return f"{text} (default: {shown(default)})"
+        if name in resolved_by and resolved_by[name] not in text:
+            return f"{text} (default: {resolved_by[name]})"
+        return text  # the help gives it already (--run-dir), or no rule is known (a test says which)
+
     p = argparse.ArgumentParser(
         prog=prog,
-        description="Train FPO, PPO or PPO-Lagrangian. Defaults are the paper's Table 1.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description="Train FPO, PPO or PPO-Lagrangian. Defaults are the paper's Table 1; a default that "
+                    "depends on the task, the algorithm or --variant says so.",
     )
     p.add_argument("--resume", metavar="DIR", default=None,
                    help="continue the run in DIR from its last checkpoint, as it was configured (other "
-                        "flags are ignored; a --total-steps other than the run's is refused)")
+                        "flags are ignored; a --total-steps other than the run's is refused) (default: "
+                        "start a new run)")
     for gname, cls in _GROUPS.items():
         group = p.add_argument_group(gname, (cls.__doc__ or "").strip())
         hints = get_type_hints(cls)
         for f in dataclasses.fields(cls):
             kind = hints[f.name]
-            kwargs: dict[str, Any] = {"dest": f"{gname}.{f.name}", "help": f.metadata["help"],
+            text = with_default(f.name, f.metadata["help"], f.default)
+            if (gname, f.name) == ("run", "env"):
+                text += "; one of: " + ", ".join(known_env_ids())
+            kwargs: dict[str, Any] = {"dest": f"{gname}.{f.name}", "help": text.replace("%", "%%"),
                                       "default": argparse.SUPPRESS}
             if kind in (bool, bool | None):
                 kwargs.update(type=_parse_bool, metavar="BOOL")
             elif kind == tuple[int, ...]:
                 kwargs.update(type=int, nargs="+", metavar="N")
             elif kind in (int, int | None):
-                kwargs.update(type=parse_count)
+                kwargs.update(type=parse_count, metavar="N")
             elif kind in (float, float | None):
-                kwargs.update(type=float)
+                kwargs.update(type=float, metavar="X")
             else:
-                kwargs.update(type=str)
+                kwargs.update(type=str, metavar="DIR" if f.name == "run_dir" else f.name.upper())
             group.add_argument(_flag(f.name), **kwargs)
     return p
 
