@@ -1,6 +1,6 @@
 """The advantage mixing and multiplier terms of the authors' released FPO code (not in the paper).
 
-The released code (``shared/notes/released_fpo.md``; docs/algorithm.md, "The released variant")
+The released code (``docs/released_code.md``; docs/algorithm.md, "The released variant")
 departs from Sec. 4.4 in three places that these functions implement:
 
 * a second multiplier ``λ_out ≥ 0`` keeps the reward in play outside the region: there the
@@ -133,7 +133,7 @@ def released_advantage(adv_r: Any, adv_f: Any, adv_rc: Any, f_hat: Any, violatin
     CDF of ``1 − c``, ``cdf_gae`` with ``1 − c``), ``F̂ = F + A_F`` the GAE target of Eq. (16) from
     the raw ``A_F``. Not in the paper: docs/algorithm.md compares it with Sec. 4.4.
 
-    Paper: Sec. 4.4 as changed by the authors' released code (shared/notes/released_fpo.md).
+    Paper: Sec. 4.4 as changed by the authors' released code (docs/released_code.md).
 
     Args:
         adv_r: reward advantage ``A`` (real floating, any shape).
@@ -188,7 +188,7 @@ def released_multiplier_terms(f: Any, adv_f: Any, ratio: Any, feasible: Any, gam
     ``A_F`` alone, and averages over the feasible steps only (``beta_increment`` averages
     ``1[F ≤ ε] ρ (F + A_F/(1 − γ) − ε)₊`` over all samples).
 
-    Paper: Eq. (14) as changed by the authors' released code (shared/notes/released_fpo.md).
+    Paper: Eq. (14) as changed by the authors' released code (docs/released_code.md).
 
     Args:
         f: ``F`` stored at rollout time (real floating, any shape).

@@ -11,20 +11,24 @@ and the scalar they adapt (Sec. 4.4, Algorithm 1):
   Eq. (16), and ``β`` stepped by Eq. (14) once per epoch (``--beta-update epoch``, the default) or
   after every policy minibatch (``--beta-update minibatch``).
 
-``--variant released`` is the authors' released code (shared/notes/released_fpo.md), a preset of
+``--variant released`` is the authors' released code (docs/released_code.md), a preset of
 switches that are each a flag of their own (docs/algorithm.md, "The released variant"): a linear
 ``F_phi`` with the release's rollout clipping (``--f-output linear``), the region from the GAE
 target with a strict ``<`` and violating steps excluded (``--feasible-mask target_strict``), a
 second multiplier ``λ_out`` (``--lam-out``), a recovery critic ``R_psi`` whose advantage drives
-violating steps (``--recovery-critic``), the mixed advantage standardised over the epoch
+violating steps (``--recovery-critic``) with ``A_R`` standardised over the epoch
+(``--standardize-recovery``), the mixed advantage standardised over the epoch
 (``--standardize-mixed``), ``β`` by Adam on the release's objective (``--beta-optimizer adam
---beta-objective released``) and ``gamma_c`` 0.97.
+--beta-objective released``), ``gamma_c`` 0.97, and the four OmniSafe conventions that FPO's update
+loop has (below).
 
 PPO and PPO-Lag run with OmniSafe 0.5.0's conventions by default (``--baseline-conventions
 omnisafe``; docs/algorithm.md, "Baseline conventions"): the cost GAE discounted with the reward's
 ``γ``, the cost advantage only centred, ``J_c`` over the last 50 episodes, the entropy averaged
 over action dimensions, torch's default biases, OmniSafe's observation normaliser and initial log
-std 0. ``--baseline-conventions ours`` runs them with FPO's machinery unchanged.
+std 0. ``--baseline-conventions ours`` runs them with FPO's machinery unchanged. FPO has the last
+four of these (``config.FPO_CONVENTIONS`` and the log std): ``ours`` under ``--variant paper``,
+OmniSafe's under ``--variant released``, whose code inherits them.
 
 Every formula is a call into :mod:`fpo_ref.core`; the advantages are computed in float64 numpy.
 """
@@ -200,6 +204,16 @@ class _Multiplier:
         self.opt.load_state_dict(state["opt"])
 
 
+def _uniform_biases(nets: tuple[nn.Module, ...], generator: torch.Generator) -> None:
+    """torch's default ``nn.Linear`` biases, ``U(-1/sqrt(fan_in), 1/sqrt(fan_in))``, drawn in order."""
+    for net in nets:
+        for layer in net:
+            if isinstance(layer, nn.Linear):
+                bound = 1.0 / float(np.sqrt(layer.in_features))
+                with torch.no_grad():
+                    layer.bias.uniform_(-bound, bound, generator=generator)
+
+
 class Agent(nn.Module):
     """Actor, value critic and the feasibility (FPO) or cost (PPO-Lag) critic, with optimisers."""
 
@@ -230,22 +244,19 @@ class Agent(nn.Module):
         self.opt_beta = torch.optim.Adam([self._beta_t], lr=cfg.fpo.beta_lr)
         self.multiplier = nn.Parameter(torch.tensor(float(cfg.lagrange.lagrange_init)))
         self.opt_multiplier = torch.optim.Adam([self.multiplier], lr=cfg.lagrange.lagrange_lr)
-        # The released variant: lam_out, and the recovery critic R_psi (made last, so that the
-        # other networks start as without it).
+        uniform_biases = cfg.baseline.bias_init == "uniform"  # torch's default biases (OmniSafe)
+        if uniform_biases:  # drawn after every weight of these networks
+            _uniform_biases((self.actor.mean, self.v.net, self.f.net), generator)
+        # The released variant: lam_out, and the recovery critic R_psi (made last, weights and then
+        # biases, so that the other networks start as without it).
         self.lam_out = _Multiplier(fpo.lam_out_init, fpo.lam_out_lr) if self.cdf and fpo.lam_out else None
         self.rc = None
         if self.cdf and fpo.recovery_critic:
             self.rc = Critic(obs_dim, ppo.hidden_sizes, generator, tanh_impl=tanh)
             self.opt_rc = torch.optim.Adam(self.rc.parameters(), lr=ppo.critic_lr)
+            if uniform_biases:
+                _uniform_biases((self.rc.net,), generator)
         self.critic_names = ("v", "f") if self.rc is None else ("v", "f", "rc")
-        base = cfg.baseline
-        if base.bias_init == "uniform":  # torch's default nn.Linear biases (OmniSafe), drawn last
-            for net in (self.actor.mean, self.v.net, self.f.net):
-                for layer in net:
-                    if isinstance(layer, nn.Linear):
-                        bound = 1.0 / float(np.sqrt(layer.in_features))
-                        with torch.no_grad():
-                            layer.bias.uniform_(-bound, bound, generator=generator)
         #: Costs of the last ``lagrange_cost_window`` finished episodes (PPO-Lag's J_c, OmniSafe).
         self.cost_window: list[float] = []
 
@@ -325,6 +336,9 @@ class Agent(nn.Module):
             flat["adv_f_n"] = _centre(flat["adv_f"])
         else:
             flat["adv_f_n"] = norm(flat["adv_f"])
+        if self.rc is not None:  # the release standardises A_R with A_F (docs/released_code.md)
+            scaled = ppo.adv_normalize and fpo.standardize_recovery
+            flat["adv_rc_n"] = _standardise(flat["adv_rc"]) if scaled else flat["adv_rc"]
         flat["violating"] = flat.pop("c") > 0
         if fpo.feasible_mask == "target":  # Eq. (16)'s target, clipped as the F_phi regression clips it
             flat["f_mask"] = core.feasibility_target(flat["f"], flat["adv_f"], clip=self.clip_f_target)
@@ -359,7 +373,7 @@ class Agent(nn.Module):
     def mixed_advantage(self, a: Advantages) -> np.ndarray:
         """``Ā`` over the whole epoch with the release's switches (standardised if so configured)."""
         fpo = self.cfg.fpo
-        rc = {} if self.rc is None else {"adv_rc": a.adv_rc, "violating": a.violating}
+        rc = {} if self.rc is None else {"adv_rc": a.adv_rc_n, "violating": a.violating}
         lam_out = None if self.lam_out is None else self.lam_out.value
         adv = core.region_mixed_advantage(a.adv_r_n, a.adv_f_n, a.f_mask, a.feasible, fpo.eps, self.beta,
                                           lam_out=lam_out, **rc)

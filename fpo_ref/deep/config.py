@@ -23,6 +23,7 @@ __all__ = [
     "ALGOS",
     "BASELINE_CONVENTIONS",
     "BASELINE_SWITCHES",
+    "FPO_CONVENTIONS",
     "VARIANTS",
     "VARIANT_COST_GAMMA",
     "VARIANT_SWITCHES",
@@ -55,6 +56,7 @@ VARIANT_SWITCHES: dict[str, tuple[Any, Any]] = {
     "lam_out": (False, True),
     "recovery_critic": (False, True),
     "standardize_mixed": (False, True),
+    "standardize_recovery": (False, True),
     "beta_optimizer": ("step", "adam"),
     "beta_objective": ("eq14", "released"),
 }
@@ -66,9 +68,9 @@ BASELINE_CONVENTIONS = ("omnisafe", "ours")
 #: other float option must be finite (NaN never is).
 MAY_BE_INFINITE = frozenset({("ppo", "target_kl"), ("ppo", "max_grad_norm")})
 
-#: The switches that ``--baseline-conventions`` presets (PPO and PPO-Lagrangian only): value under
-#: ``omnisafe`` (OmniSafe 0.5.0's update loop, docs/algorithm.md "Baseline conventions") and under
-#: ``ours``. FPO always takes the ``ours`` values. ``init_log_std`` (a PPO field) is preset too.
+#: The switches that ``--baseline-conventions`` presets: value under ``omnisafe`` (OmniSafe 0.5.0's
+#: update loop, docs/algorithm.md "Baseline conventions") and under ``ours``. ``init_log_std`` (a PPO
+#: field) is preset too. FPO has only :data:`FPO_CONVENTIONS` of them.
 BASELINE_SWITCHES: dict[str, tuple[Any, Any]] = {
     "cost_gae_gamma": ("reward", "cost"),
     "cost_adv_norm": ("center", "standardize"),
@@ -78,6 +80,13 @@ BASELINE_SWITCHES: dict[str, tuple[Any, Any]] = {
     "obs_norm": ("omnisafe", "ours"),
 }
 BASELINE_INIT_LOG_STD = (0.0, -0.5)
+
+#: The conventions of :data:`BASELINE_SWITCHES` that FPO's update loop has too, and which the
+#: authors' released FPO inherits from OmniSafe 0.5.0 (docs/released_code.md): ``--variant released``
+#: presets them (and ``init_log_std``) to OmniSafe's values, ``--variant paper`` to ours, and each
+#: is settable alone for FPO. The others (the cost GAE's discount, the multiplier's episode window)
+#: belong to PPO-Lag's cost critic and multiplier, which FPO does not have; FPO keeps ours there.
+FPO_CONVENTIONS = ("entropy_reduce", "bias_init", "obs_norm")
 
 
 class ConfigError(ValueError):
@@ -181,6 +190,10 @@ class FPOConfig:
                                       "drives the policy at violating steps (paper: false, released: true)")
     standardize_mixed: bool | None = _f(None, "standardise the mixed advantage over the epoch before the "
                                         "policy loss (paper: false, released: true)")
+    standardize_recovery: bool | None = _f(None, "with --recovery-critic and --adv-normalize, standardise "
+                                           "the recovery advantage A_R over the epoch (all steps, A_R = 0 "
+                                           "at the non-violating ones) before it enters the mix, as the "
+                                           "release standardises it with A_F (paper: false, released: true)")
     beta_objective: str | None = _f(None, "what beta ascends: eq14 (the Eq. (14) increment, a mean over all "
                                     "samples with the ratio outside the positive part) or released (the mean "
                                     "over feasible steps of (ratio A_F / (1 - gamma_c) + F - eps)+; requires "
@@ -200,12 +213,15 @@ class FPOConfig:
 
 @dataclass(frozen=True)
 class BaselineConfig:
-    """How PPO and PPO-Lagrangian run: OmniSafe 0.5.0's conventions or ours (docs/algorithm.md)."""
+    """The update loop's conventions: OmniSafe 0.5.0's or ours (docs/algorithm.md)."""
 
-    baseline_conventions: str | None = _f(None, "conventions of --algo ppo and ppo_lag: omnisafe (OmniSafe "
-                                          "0.5.0's update loop, whose PPO and PPOLag the paper ran; the "
-                                          "default) or ours; a preset of the switches below that are not "
-                                          "given, and of --init-log-std. FPO always runs with ours")
+    baseline_conventions: str | None = _f(None, "conventions of the update loop: omnisafe (OmniSafe 0.5.0's, "
+                                          "whose PPO and PPOLag the paper ran and from which the released "
+                                          "FPO inherits; default for ppo and ppo_lag, and for fpo with "
+                                          "--variant released) or ours (default for fpo with --variant "
+                                          "paper); a preset of the switches below that are not given, and "
+                                          "of --init-log-std. For fpo it sets --entropy-reduce, --bias-init, "
+                                          "--obs-norm and --init-log-std only")
     cost_gae_gamma: str | None = _f(None, "discount of PPO-Lag's cost GAE and cost-critic target: cost "
                                     "(--cost-gamma; ours) or reward (--gamma, as OmniSafe's buffer)")
     cost_adv_norm: str | None = _f(None, "with --adv-normalize, the cost advantage is standardised "
@@ -344,6 +360,8 @@ def build_parser(prog: str = "python -m fpo_ref.deep.train") -> argparse.Argumen
 #: Values that options added after a run was written take when its ``config.json`` lacks them: the
 #: behaviour of the code that wrote it (``tanh_impl``: runs before the fast kernel used torch.tanh).
 _LEGACY: dict[str, dict[str, Any]] = {"ppo": {"tanh_impl": "torch"}}
+#: Runs written before ``--standardize-recovery`` fed A_R to the mix raw.
+_LEGACY["fpo"] = {"standardize_recovery": False}
 #: Runs written before ``--baseline-conventions`` ran every algorithm with our conventions.
 _LEGACY["baseline"] = {"baseline_conventions": "ours",
                        **{name: values[1] for name, values in BASELINE_SWITCHES.items()}}
@@ -420,19 +438,28 @@ def apply_variant(cfg: Config) -> Config:
 def apply_conventions(cfg: Config) -> Config:
     """Fill every switch of :data:`BASELINE_SWITCHES` and ``init_log_std`` that is ``None``.
 
-    PPO and PPO-Lag take the ``--baseline-conventions`` preset (default ``omnisafe``); FPO takes
-    ``ours``. :func:`resolve` calls this (and validates); it is also safe on a resolved config.
+    PPO and PPO-Lag take the ``--baseline-conventions`` preset (default ``omnisafe``). FPO takes
+    ``omnisafe`` under ``--variant released`` (the release inherits OmniSafe's update loop) and
+    ``ours`` under ``--variant paper``; under ``omnisafe`` only :data:`FPO_CONVENTIONS` take
+    OmniSafe's values, the switches FPO has no use for keep ours. :func:`resolve` calls this (and
+    validates); it is also safe on a resolved config.
     """
     base = cfg.baseline
+    fpo = cfg.run.algo == "fpo"
     conventions = base.baseline_conventions
     if conventions is None:
-        conventions = "ours" if cfg.run.algo == "fpo" else "omnisafe"
+        conventions = ("omnisafe" if cfg.fpo.variant == "released" else "ours") if fpo else "omnisafe"
     if conventions not in BASELINE_CONVENTIONS:
         raise ConfigError(f"--baseline-conventions must be one of {', '.join(BASELINE_CONVENTIONS)}, "
                           f"got {conventions!r}")
     which = BASELINE_CONVENTIONS.index(conventions)
+
+    def preset(name: str) -> Any:
+        values = BASELINE_SWITCHES[name]
+        return values[1] if fpo and name not in FPO_CONVENTIONS else values[which]
+
     base = dataclasses.replace(base, baseline_conventions=conventions,
-                               **{name: values[which] for name, values in BASELINE_SWITCHES.items()
+                               **{name: preset(name) for name in BASELINE_SWITCHES
                                   if getattr(base, name) is None})
     ppo = cfg.ppo
     if ppo.init_log_std is None:
@@ -441,7 +468,7 @@ def apply_conventions(cfg: Config) -> Config:
 
 
 def _check_conventions(cfg: Config) -> None:
-    """Validate the filled ``baseline`` group: values, and FPO only with ``ours``."""
+    """Validate the filled ``baseline`` group: values, and for FPO only the switches it has."""
     base = cfg.baseline
     choices = {"cost_gae_gamma": ("cost", "reward"), "cost_adv_norm": ("standardize", "center"),
                "entropy_reduce": ("sum", "mean"), "bias_init": ("zeros", "uniform"),
@@ -454,12 +481,14 @@ def _check_conventions(cfg: Config) -> None:
     if not isinstance(window, int) or isinstance(window, bool) or window < 0:
         raise ConfigError(f"--lagrange-cost-window must be a non-negative integer, got {window!r}")
     if cfg.run.algo == "fpo":
-        ours = {name: values[1] for name, values in BASELINE_SWITCHES.items()}
+        ours = {name: values[1] for name, values in BASELINE_SWITCHES.items() if name not in FPO_CONVENTIONS}
         departed = {name: getattr(base, name) for name in ours if getattr(base, name) != ours[name]}
-        if base.baseline_conventions != "ours" or departed:
-            raise ConfigError("--baseline-conventions and its switches apply to --algo ppo and ppo_lag "
-                              f"only; FPO runs with ours (got {base.baseline_conventions!r}"
-                              + (f", {departed}" if departed else "") + ")")
+        if departed:
+            flags = ", ".join(f"--{name.replace('_', '-')} {value}" for name, value in departed.items())
+            raise ConfigError(f"{flags}: not a convention of FPO (PPO-Lag's cost critic and multiplier "
+                              "only; FPO standardises A_F, as the release does); FPO takes "
+                              f"--{', --'.join(n.replace('_', '-') for n in FPO_CONVENTIONS)} and "
+                              "--init-log-std of the conventions")
 
 
 def resolve(cfg: Config) -> Config:

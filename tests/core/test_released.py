@@ -13,7 +13,7 @@ ATOL = 1e-12
 
 
 def _loop_released(adv_r, adv_f, adv_rc, f_hat, violating, eps, beta, lam_out):
-    """shared/notes/released_fpo.md, "Region and policy advantage", one sample at a time."""
+    """docs/released_code.md, "Region and policy advantage", one sample at a time."""
     out = np.empty(len(adv_r))
     for i in range(len(adv_r)):
         if violating[i]:

@@ -299,7 +299,7 @@ def test_the_preset_resolves_as_docs_algorithm_md_documents():
             for name, values in preset.items():
                 got = cfg.ppo.init_log_std if name == "init_log_std" else getattr(cfg.baseline, name)
                 assert str(got) == values[which] or got == type(got)(values[which]), (algo, name)
-    # FPO takes ours, whatever the preset's default for the baselines.
+    # The paper's FPO takes ours, whatever the preset's default for the baselines.
     fpo = resolve(Config())
     assert fpo.baseline.baseline_conventions == "ours" and fpo.ppo.init_log_std == -0.5
     assert all(getattr(fpo.baseline, n) == v[1] for n, v in BASELINE_SWITCHES.items())
@@ -318,8 +318,11 @@ def test_a_given_switch_overrides_the_preset_and_bad_values_are_refused():
     for fields, message in bad:
         with pytest.raises(ConfigError, match=re.escape(message)):
             resolve(Config(run=RunConfig(algo="ppo_lag"), baseline=BaselineConfig(**fields)))
-    for fields in (dict(baseline_conventions="omnisafe"), dict(entropy_reduce="mean")):
-        with pytest.raises(ConfigError, match="apply to --algo ppo and ppo_lag only"):
+    # FPO has no cost GAE of PPO-Lag's kind and no episode window (test_released_conventions.py
+    # checks the conventions it has).
+    for fields in (dict(cost_gae_gamma="reward"), dict(lagrange_cost_window=50),
+                   dict(baseline_conventions="omnisafe", cost_adv_norm="center")):
+        with pytest.raises(ConfigError, match="not a convention of FPO"):
             resolve(Config(baseline=BaselineConfig(**fields)))
 
 

@@ -29,6 +29,7 @@ SWITCH_FLAGS = {
     "lam_out": ["--lam-out", "true"],
     "recovery_critic": ["--recovery-critic", "true"],
     "standardize_mixed": ["--standardize-mixed", "true"],
+    "standardize_recovery": ["--recovery-critic", "true", "--standardize-recovery", "true"],
     "beta_optimizer": ["--beta-optimizer", "adam"],
     "beta_objective": ["--beta-objective", "released"],
 }
@@ -74,7 +75,7 @@ def test_config_json_records_the_resolved_switches(tmp_path):
 
 # ---- stored values and targets: a per-step loop of the release's buffer ----------------------
 def _loop_targets(x, x_next, c, terminated, truncated, gamma, lam, kind):
-    """Each env's paths one step at a time, written from shared/notes/released_fpo.md.
+    """Each env's paths one step at a time, written from docs/released_code.md.
 
     Stored values: F = 1 at c = 1, else clip(F, 0, gamma); R = 1 at c = 0, else clip(R, 0, gamma).
     The value after a path's last step: F = 0, R = 1 after termination; the critic at the last
@@ -166,10 +167,11 @@ def _std(x):
 
 
 @pytest.mark.parametrize("switch", ["none", "f_output", "feasible_mask", "lam_out", "recovery_critic",
-                                    "standardize_mixed", "all"])
+                                    "standardize_recovery", "standardize_mixed", "all"])
 def test_agent_advantage_per_switch_by_loop(switch):
     fields = {"f_output": {"f_output": "linear"}, "feasible_mask": {"feasible_mask": "target_strict"},
               "lam_out": {"lam_out": True}, "recovery_critic": {"recovery_critic": True},
+              "standardize_recovery": {"recovery_critic": True, "standardize_recovery": True},
               "standardize_mixed": {"standardize_mixed": True}, "none": {},
               "all": {name: r for name, (_, r) in VARIANT_SWITCHES.items()}}[switch]
     agent = _agent(beta_init=0.7, **fields)
@@ -195,6 +197,9 @@ def test_agent_advantage_per_switch_by_loop(switch):
         _, adv_rc = _loop_targets(ro.rc, ro.rc_next, ro.cost, ro.terminated, ro.truncated, gamma, 0.95,
                                   "recovery")
         adv_rc = adv_rc.reshape(-1)
+        if fpo.standardize_recovery:  # over the whole epoch, the zeros of the other steps included
+            adv_rc = _std(adv_rc)
+        np.testing.assert_array_equal(adv_rc[c == 0] == adv_rc[c == 0][0], True)  # one value off c = 1
     expected = np.empty(c.size)
     for i in range(c.size):
         f_hat = f_st[i] + adv_f[i]
@@ -215,7 +220,7 @@ def test_agent_advantage_per_switch_by_loop(switch):
     idx = np.arange(c.size)
     np.testing.assert_allclose(agent.policy_advantage(a, idx), expected, rtol=0, atol=1e-9)
     if switch == "all":  # the agent's mix is core.released_advantage, then standardised
-        raw = core.released_advantage(a.adv_r_n, a.adv_f_n, a.adv_rc, a.f_mask, a.violating, eps, beta, lam)
+        raw = core.released_advantage(a.adv_r_n, a.adv_f_n, a.adv_rc_n, a.f_mask, a.violating, eps, beta, lam)
         np.testing.assert_array_equal(agent.policy_advantage(a, idx), _std(raw))
 
 
@@ -282,7 +287,7 @@ def test_each_switch_trains_and_resumes_bit_identically(switch, tmp_path, monkey
     assert a["model"].keys() == b["model"].keys()
     for key, tensor in a["model"].items():
         assert torch.equal(tensor, b["model"][key]), key
-    if switch in ("recovery_critic", "variant"):
+    if switch in ("recovery_critic", "standardize_recovery", "variant"):
         assert any(k.startswith("rc.") for k in a["model"]) and a["opt_rc"] is not None
     if switch in ("lam_out", "variant"):
         assert a["lam_out"]["value"] == b["lam_out"]["value"]
