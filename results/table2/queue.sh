@@ -6,7 +6,8 @@
 #   ppo_lag       PPO-Lagrangian with OmniSafe 0.5.0's conventions, every switch explicit, RUN_COMMIT;
 #   fpo-released  the complete release (--variant released, every switch explicit), folders
 #                 fpo-released-seed<N>, code at RELEASED_COMMIT (the first commit that has it).
-# Two workers (one run each, one core each) take the jobs of one list in order: seed 0 of every task
+# One worker (WORKERS=2: two, one core each; the other core runs results/ablation_pointcircle1_6M
+# while it has work) takes the jobs of one list in order: seed 0 of every task
 # (cheap tasks first, the single-env rates of results/benchmarks/envs.txt; per task the three
 # columns), then seed 1, then seeds 2-4. The sweep skips complete runs and resumes the others from
 # their last checkpoint, so the script can be started again after any interruption.
@@ -79,7 +80,9 @@ worker() {  # NAME
   done
 }
 worker a &
-sleep 5  # the first claim before the second
-worker b &
+if [ "${WORKERS:-1}" -ge 2 ]; then  # WORKERS=2: both cores on the grid (else one; the ablation has the other)
+  sleep 5  # the first claim before the second
+  worker b &
+fi
 wait
 echo "queue done $(date -u +%FT%TZ)" >> "$LOG"
