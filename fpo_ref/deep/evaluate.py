@@ -6,6 +6,13 @@ standard deviation of the episode return and cost for each. Observations are nor
 checkpoint's frozen statistics. A damaged run folder (a truncated ``checkpoint.pt`` or
 ``config.json``, a checkpoint without ``config.json``) is one line naming the file and exit code 2.
 
+``--write`` also writes the result to ``DIR/evaluation.json`` (atomically: episodes, seed, the
+checkpoint's epoch, the code that evaluated, and per mode the mean and std of return and cost),
+which ``python -m fpo_ref.deep.report table2`` shows beside the training columns. Evaluation
+episodes start from ``env.reset(seed=seed + k)``, ``k < N``; a seed range that meets the resets of
+the run's own training epochs (``train._epoch_seeds``) is refused, so that no evaluation episode
+replays a training one.
+
 ``--video`` also renders one deterministic episode offscreen and writes it to ``DIR/video.mp4``
 (when an ffmpeg writer for imageio is installed) or ``DIR/video.gif`` (Pillow; every k-th frame, at
 most 300 frames). Offscreen rendering needs an OpenGL backend; on a machine without a display
@@ -16,6 +23,7 @@ the ``fixedfar`` camera, which sees the whole arena.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import sys
@@ -25,20 +33,42 @@ import numpy as np
 import torch
 
 from fpo_ref.deep.agent import Agent
-from fpo_ref.deep.checkpoint import UnreadableRunFile, load_checkpoint, read_config
-from fpo_ref.deep.config import ConfigError, resolve
+from fpo_ref.deep.checkpoint import UnreadableRunFile, atomic_write_bytes, load_checkpoint, read_config
+from fpo_ref.deep.config import Config, ConfigError, resolve
 
-__all__ = ["evaluate", "main", "record_video"]
+__all__ = ["EVALUATION_FILE", "evaluate", "main", "record_video", "training_seed_overlap", "write_evaluation"]
+
+#: The file ``--write`` puts in the run folder.
+EVALUATION_FILE = "evaluation.json"
+#: The modulus of the training reset seeds (``train._epoch_seeds``).
+_SEED_MOD = 2**31 - 1
 
 GIF_MAX_FRAMES = 300
 """A GIF keeps at most this many frames (every k-th step), which bounds its size and memory."""
 
 
+def training_seed_overlap(cfg: Config, seed: int, episodes: int) -> list[int]:
+    """The evaluation reset seeds ``seed .. seed + episodes - 1`` that a training epoch of the run
+    (``cfg``, resolved) also resets with: ``(run_seed * 1_000_003 + epoch * num_envs + i) mod
+    (2^31 - 1)`` over every epoch and env (``train._epoch_seeds``)."""
+    run = cfg.run
+    n_epochs = math.ceil(run.total_steps / run.steps_per_epoch)
+    start, count = (run.seed * 1_000_003) % _SEED_MOD, n_epochs * run.num_envs
+    return [s for s in range(seed, seed + episodes) if (s - start) % _SEED_MOD < count]
+
+
 def evaluate(run_dir: Path, episodes: int, seed: int = 12345) -> dict[str, dict[str, float]]:
-    """Mean/std of return and cost over ``episodes`` episodes, deterministic and stochastic."""
+    """Mean/std of return and cost over ``episodes`` episodes, deterministic and stochastic.
+
+    ``ValueError`` when an evaluation reset seed is one of the run's training resets.
+    """
     from fpo_ref.deep.envs import make_env
 
     cfg, ckpt = _load_agent(run_dir)
+    shared = training_seed_overlap(cfg, seed, episodes)
+    if shared:
+        raise ValueError(f"--seed {seed}: evaluation resets {shared[0]}..{shared[-1]} are also resets of the "
+                         f"run's training epochs; pick a seed outside them")
     env = make_env(cfg.run.env)
     obs_dim = env.observation_space.shape[0]
     act_dim = env.action_space.shape[0]
@@ -70,6 +100,19 @@ def evaluate(run_dir: Path, episodes: int, seed: int = 12345) -> dict[str, dict[
                          "cost_mean": float(np.mean(costs)), "cost_std": float(np.std(costs))}
     env.close()
     return results
+
+
+def write_evaluation(run_dir: Path, result: dict[str, dict[str, float]], episodes: int, seed: int) -> Path:
+    """``DIR/evaluation.json``: the result, its settings, the checkpoint's epoch and the code."""
+    from fpo_ref.deep.provenance import provenance_record
+
+    ckpt = load_checkpoint(Path(run_dir))
+    record = provenance_record("evaluate", int(ckpt["epoch"]), torch.get_num_threads())
+    data = {"episodes": episodes, "seed": seed, "checkpoint_epoch": int(ckpt["epoch"]),
+            "code": {k: record[k] for k in ("commit", "dirty", "torch", "cpu") if k in record}, **result}
+    path = Path(run_dir) / EVALUATION_FILE
+    atomic_write_bytes(path, (json.dumps(data, indent=2) + "\n").encode("utf-8"))
+    return path
 
 
 def _load_agent(run_dir: Path):
@@ -163,6 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("run_dir", type=Path, help="run folder with checkpoint.pt and config.json")
     p.add_argument("--episodes", type=int, default=10, help="episodes per mode (default 10)")
     p.add_argument("--seed", type=int, default=12345, help="seed of the evaluation episodes")
+    p.add_argument("--write", action="store_true", help=f"also write the result to DIR/{EVALUATION_FILE}")
     p.add_argument("--video", action="store_true",
                    help="also render one deterministic episode to DIR/video.mp4 (or .gif without ffmpeg)")
     p.add_argument("--video-path", type=Path, default=None, help="where to write the video (.mp4 or .gif)")
@@ -179,13 +223,15 @@ def main(argv: list[str] | None = None) -> int:
         _default_gl()
     try:
         res = evaluate(args.run_dir, args.episodes, args.seed)
-    except (FileNotFoundError, ConfigError, UnreadableRunFile) as exc:
+    except (FileNotFoundError, ConfigError, UnreadableRunFile, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(f"{'mode':<14} {'return':>22} {'cost':>18}")
     for mode, r in res.items():
         print(f"{mode:<14} {r['return_mean']:>11.2f} ± {r['return_std']:<8.2f} "
               f"{r['cost_mean']:>9.2f} ± {r['cost_std']:<6.2f}")
+    if args.write:
+        print(f"written: {write_evaluation(args.run_dir, res, args.episodes, args.seed)}")
     if args.video:
         try:
             written = record_video(args.run_dir, args.video_path, args.seed, args.video_steps)

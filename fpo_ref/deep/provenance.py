@@ -50,8 +50,8 @@ def _git(root: Path, *args: str) -> str | None:
 
 def provenance_record(event: str, epoch: int, torch_threads: int) -> dict[str, Any]:
     """The record of this process: code, packages, machine (see the module docstring)."""
-    if event not in ("start", "resume"):
-        raise ValueError(f"event must be 'start' or 'resume', got {event!r}")
+    if event not in ("start", "resume", "evaluate"):
+        raise ValueError(f"event must be 'start', 'resume' or 'evaluate', got {event!r}")
     root = Path(__file__).resolve().parents[2]
     commit = _git(root, "rev-parse", "HEAD")
     status = _git(root, "status", "--porcelain", "--untracked-files=no") if commit else None
