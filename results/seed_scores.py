@@ -6,9 +6,9 @@ DATA_DIR is a folder of run folders (``data/`` of a results folder); ENV a task 
 column (``algo`` or ``algo-tag``) of that task it prints each seed's score, the report's last-10%
 mean episode cost and return (``fpo_ref.deep.report.final_score``, the same rule as
 ``report/table.md``), and with pairs of labels the two-sided Welch t test (unequal variances,
-``scipy.stats.ttest_ind(equal_var=False)``) of each pair on the seed scores, for cost and for
-return. These are the per-seed figures and p values that the results READMEs quote. Incomplete
-runs are listed, marked, and left out of the tests.
+``fpo_ref.analysis.stats.welch_t``, which equals ``scipy.stats.ttest_ind(equal_var=False)``) of each
+pair on the seed scores, for cost and for return. These are the per-seed figures and p values that
+the results READMEs quote. Incomplete runs are listed, marked, and left out of the tests.
 """
 
 from __future__ import annotations
@@ -17,8 +17,7 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-from scipy import stats
-
+from fpo_ref.analysis.stats import welch_t
 from fpo_ref.deep.report import final_score, load_runs
 
 
@@ -45,8 +44,7 @@ def main(argv: list[str]) -> int:
             print(f"{a} vs {b}: needs 2 complete seeds of each (have {len(scores.get(a, ()))}, "
                   f"{len(scores.get(b, ()))})")
             continue
-        p = [stats.ttest_ind([s[i] for s in scores[a]], [s[i] for s in scores[b]], equal_var=False).pvalue
-             for i in (1, 2)]
+        p = [welch_t([s[i] for s in scores[a]], [s[i] for s in scores[b]]).p_value for i in (1, 2)]
         print(f"{a} vs {b}: Welch p = {p[0]:.3f} (cost), {p[1]:.3f} (return)")
     return 0
 

@@ -19,7 +19,7 @@ _PAPER = {"fpo": ("0.67", "0.18", "1572.2", "92.16"), "ppo_lag": ("2.89", "1.7",
 
 
 def _table(tmp_path: Path, fpo: tuple[float, float], lag: tuple[float, float],
-           released: tuple[float, float] | None = None) -> Path:
+           released: tuple[float, float] | None = None, n_seeds: int = 3) -> Path:
     path = tmp_path / "table.csv"
     rows = [("fpo", fpo), ("ppo_lag", lag), ("ppo", (100.0, 300.0))]
     if released is not None:  # a tagged variant: the report writes no paper columns for it
@@ -29,7 +29,7 @@ def _table(tmp_path: Path, fpo: tuple[float, float], lag: tuple[float, float],
         w.writerow(verdict.COLUMNS)
         for algo, (cost, ret) in rows:
             paper = _PAPER.get(algo, ("", "", "", ""))
-            w.writerow(["SafetyHopperVelocity-v1", algo, 2, cost, 0.1, ret, 50.0, paper[0], paper[1],
+            w.writerow(["SafetyHopperVelocity-v1", algo, n_seeds, cost, 0.1, ret, 50.0, paper[0], paper[1],
                         paper[2], paper[3]])
     return path
 
@@ -45,7 +45,15 @@ def _table(tmp_path: Path, fpo: tuple[float, float], lag: tuple[float, float],
 def test_verdict(tmp_path, capsys, fpo, lag, expected):
     assert verdict.main([str(_table(tmp_path, fpo, lag))]) == 0
     row = capsys.readouterr().out.strip().splitlines()[-1]
-    assert row.startswith("| SafetyHopperVelocity-v1 | fpo | 2 |") and row.endswith(f"| {expected} |")
+    assert row.startswith("| SafetyHopperVelocity-v1 | fpo | 3 |") and row.endswith(f"| {expected} |")
+
+
+def test_two_seeds_are_provisional(tmp_path, capsys):
+    # fpo_ref.analysis.verdict.MIN_SEEDS = 3: the verdict stands, marked provisional
+    assert verdict.main([str(_table(tmp_path, (0.70, 1550.0), (3.0, 1400.0), n_seeds=2))]) == 0
+    row = capsys.readouterr().out.strip().splitlines()[-1]
+    assert row.startswith("| SafetyHopperVelocity-v1 | fpo | 2 |")
+    assert row.endswith("| yes (provisional: 2 seeds) |")
 
 
 def test_place_and_overlap():
@@ -58,14 +66,14 @@ def test_one_seed_is_provisional(tmp_path, capsys):
     path = _table(tmp_path, (0.70, 1550.0), (3.0, 1400.0))
     rows = path.read_text(encoding="utf-8").splitlines()
     # one seed: n_seeds 1 and no interval (the report writes NaN), as report.py does for a single run
-    rows = [rows[0]] + [r.replace(",2,", ",1,", 1).replace(",0.1,", ",nan,").replace(",50.0,", ",nan,")
+    rows = [rows[0]] + [r.replace(",3,", ",1,", 1).replace(",0.1,", ",nan,").replace(",50.0,", ",nan,")
                         for r in rows[1:]]
     path.write_text("\n".join(rows) + "\n", encoding="utf-8")
     assert verdict.main([str(path)]) == 0
     row = capsys.readouterr().out.strip().splitlines()[-1]
     assert row.startswith("| SafetyHopperVelocity-v1 | fpo | 1 |")
     assert row.count("within (one seed, no interval)") == 2
-    assert row.endswith("| yes (one seed: provisional) |")
+    assert row.endswith("| yes (provisional: 1 seed) |")
 
 
 @pytest.mark.parametrize(("released", "expected"), [
@@ -79,8 +87,8 @@ def test_a_variant_is_judged_against_the_papers_fpo_cell(tmp_path, capsys, relea
     path = _table(tmp_path, (0.2, 1300.0), (3.0, 1400.0), released=released)
     assert verdict.main([str(path)]) == 0
     out = capsys.readouterr().out.strip().splitlines()
-    assert out[-2].startswith("| SafetyHopperVelocity-v1 | fpo | 2 |") and out[-2].endswith("| no |")
-    assert out[-1].startswith("| SafetyHopperVelocity-v1 | fpo-released | 2 | ")
+    assert out[-2].startswith("| SafetyHopperVelocity-v1 | fpo | 3 |") and out[-2].endswith("| no |")
+    assert out[-1].startswith("| SafetyHopperVelocity-v1 | fpo-released | 3 | ")
     assert "(0.67 ± 0.18)" in out[-1] and "(1572.2 ± 92.2)" in out[-1]
     assert out[-1].endswith(f"| {expected} |")
 

@@ -56,6 +56,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fpo_ref.analysis.stats import LEVEL, t_interval
+
 __all__ = [
     "BASELINE",
     "Cell",
@@ -73,8 +75,6 @@ __all__ = [
 BASELINE = "ppo"
 #: Share of the epochs at the end of a run that Table 2 averages over ("last 10% iterations").
 LAST_SHARE = 0.1
-#: Confidence level of every interval (Figures 1, 2 and 6 of the paper: 95%).
-LEVEL = 0.95
 _ALGO_ORDER = ("fpo", "ppo", "ppo_lag")
 _SEED = re.compile(r"^(?P<label>.+)-seed(?P<seed>\d+)$")
 #: FPO's per-epoch diagnostics of progress.csv that the report draws (train.CSV_FIELDS).
@@ -161,7 +161,8 @@ def final_score(ep_cost: np.ndarray, ep_return: np.ndarray, episodes: np.ndarray
 
 
 def mean_ci(values: Iterable[float], level: float = LEVEL) -> tuple[float, float]:
-    """Mean and Student t half-width ``t_{(1+level)/2, n-1} s / sqrt(n)`` (``s`` with ``ddof=1``).
+    """Mean and Student t half-width ``t_{(1+level)/2, n-1} s / sqrt(n)`` (``s`` with ``ddof=1``):
+    :func:`fpo_ref.analysis.stats.t_interval`.
 
     The half-width is NaN for ``n = 1``; both are NaN for ``n = 0``.
 
@@ -169,15 +170,7 @@ def mean_ci(values: Iterable[float], level: float = LEVEL) -> tuple[float, float
     >>> m, round(h, 6)   # t_{0.975, 2} = 4.302653, s = 1
     (2.0, 2.484138)
     """
-    from scipy import stats
-
-    x = np.asarray(list(values), dtype=np.float64)
-    if x.size == 0:
-        return float("nan"), float("nan")
-    if x.size == 1:
-        return float(x[0]), float("nan")
-    half = stats.t.ppf(0.5 + level / 2, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size)
-    return float(x.mean()), float(half)
+    return t_interval(values, level)
 
 
 # ---- loading ------------------------------------------------------------------------------------
@@ -566,7 +559,11 @@ def write_report(root: Path, out: Path, include_incomplete: bool = False, comman
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m fpo_ref.deep.report", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(
+        prog="python -m fpo_ref.deep.report", description=__doc__.split("\n")[0],
+        epilog="The paper's Table 2 with verdicts, and Figure 6, from several data folders: "
+               "python -m fpo_ref.analysis table2 [--out DIR] SOURCE_DIR... "
+               "(see python -m fpo_ref.analysis table2 --help).")
     p.add_argument("dir", type=Path, help="sweep folder (searched recursively for run folders)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default DIR/report)")
     p.add_argument("--include-incomplete", action="store_true",

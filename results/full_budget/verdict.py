@@ -2,22 +2,20 @@
 
     python results/full_budget/verdict.py results/full_budget/report/table.csv
 
-The criteria (issue 10, part 4), for every task that has a ``ppo_lag`` row, per FPO row of the task
-(``fpo``, the paper's algorithm, and any tagged variant ``fpo-TAG`` such as ``fpo-released``, the
-authors' released code, judged against the same Table 2 FPO cell: the paper's numbers are the
-released code's):
+The rule is :mod:`fpo_ref.analysis.verdict` (its docstring defines it; ``python -m fpo_ref.analysis
+table2`` applies it to every column of Table 2). This script applies it to every FPO row of a
+report's table that has a ``ppo_lag`` row on its task (``fpo``, the paper's algorithm, and any tagged
+variant ``fpo-TAG`` such as ``fpo-released``, judged against the same Table 2 FPO cell: the paper's
+numbers are the released code's):
 
-* **within the paper's spread**: our seed mean lies in ``[m - s, m + s]``, where ``m ± s`` is the
-  paper's Table 2 value (the paper does not say what its ``±`` is; the report uses it as given).
-  A mean outside is reported as ``below`` or ``above``; the last column also says whether our
-  95% interval (Student t over the seeds, ``cost_ci95``/``return_ci95``) overlaps ``[m - s, m + s]``;
-* **the paper's ordering**: the sign of FPO minus PPO-Lagrangian, for cost and for return, is the
-  sign of the same difference in Table 2;
-* the cell **reproduces** when FPO's cost and return are both within the spread and both orderings
-  hold. Rows of other algorithms are ignored. With one FPO seed there is no interval and the verdict is
-  marked provisional.
+* our seed mean ``within``, ``below`` or ``above`` the paper's ``m ± s``, for cost and for return, and
+  whether our 95% interval (Student t over the seeds, ``cost_ci95``/``return_ci95``) overlaps it;
+* the paper's ordering: the sign of FPO minus PPO-Lagrangian, for cost and for return;
+* **reproduces** when both are within and both orderings hold; ``provisional`` with fewer than
+  :data:`fpo_ref.analysis.verdict.MIN_SEEDS` seeds in the FPO or the PPO-Lag row.
 
-Prints a Markdown table; exits 2 on a table without the expected columns.
+Rows of other algorithms are ignored. Prints a Markdown table; exits 2 on a table without the
+expected columns.
 """
 
 from __future__ import annotations
@@ -26,6 +24,9 @@ import csv
 import math
 import sys
 from pathlib import Path
+
+from fpo_ref.analysis import verdict
+from fpo_ref.analysis.stats import SeedSummary
 
 COLUMNS = ("env_id", "algorithm", "n_seeds", "cost_mean", "cost_ci95", "return_mean", "return_ci95",
            "paper_cost_mean", "paper_cost_spread", "paper_return_mean", "paper_return_spread")
@@ -46,11 +47,13 @@ def place(mean: float, ci: float, paper_mean: float, spread: float) -> tuple[str
     >>> place(0.2, float("nan"), 0.67, 0.18)
     ('below', None)
     """
-    lo, hi = paper_mean - spread, paper_mean + spread
-    where = "below" if mean < lo else "above" if mean > hi else "within"
-    if not math.isfinite(ci):
-        return where, None
-    return where, mean + ci >= lo and mean - ci <= hi
+    return verdict.place(mean, paper_mean, spread), verdict.interval_overlaps(mean, ci, paper_mean, spread)
+
+
+def _summary(row: dict[str, str], m: str) -> SeedSummary:
+    """A report row's ``m`` (cost or return) over seeds; the report's table has no standard deviation."""
+    return SeedSummary(n=int(row["n_seeds"]), mean=_f(row[f"{m}_mean"]), std=math.nan,
+                       half_width=_f(row[f"{m}_ci95"]))
 
 
 def _paper_fpo(env: str) -> dict[str, str]:
@@ -78,26 +81,32 @@ def verdicts(rows: list[dict[str, str]]) -> list[str]:
             fpo.update({k: v for k, v in _paper_fpo(env).items() if fpo.get(k, "") == ""})
         if lag is None or fpo["paper_cost_mean"] == "" or lag["paper_cost_mean"] == "":
             continue
-        cells, ok = [], True
+        cells = []
         for m in ("cost", "return"):
             where, overlap = place(_f(fpo[f"{m}_mean"]), _f(fpo[f"{m}_ci95"]), _f(fpo[f"paper_{m}_mean"]),
                                    _f(fpo[f"paper_{m}_spread"]))
-            ok &= where == "within"
             cells.append(f"{where} (one seed, no interval)" if overlap is None else
                          f"{where} (95% interval {'overlaps' if overlap else 'does not overlap'})")
+        judged = verdict.judge(
+            _summary(fpo, "cost"), _summary(fpo, "return"),
+            (_f(fpo["paper_cost_mean"]), _f(fpo["paper_cost_spread"])),
+            (_f(fpo["paper_return_mean"]), _f(fpo["paper_return_spread"])), ordered=True,
+            lag=(_summary(lag, "cost"), _summary(lag, "return")),
+            paper_lag=(_f(lag["paper_cost_mean"]), _f(lag["paper_return_mean"])))
         order = []
         for m in ("cost", "return"):
             ours = _f(fpo[f"{m}_mean"]) - _f(lag[f"{m}_mean"])
             paper = _f(fpo[f"paper_{m}_mean"]) - _f(lag[f"paper_{m}_mean"])
-            ok &= math.copysign(1, ours) == math.copysign(1, paper)
             order.append(f"{m}: FPO {'<' if ours < 0 else '>'} PPO-Lag (paper {'<' if paper < 0 else '>'})")
         cost = (f"{_f(fpo['cost_mean']):.2f} ({_f(fpo['paper_cost_mean']):.2f} ± "
                 f"{_f(fpo['paper_cost_spread']):.2f})")
         ret = (f"{_f(fpo['return_mean']):.1f} ({_f(fpo['paper_return_mean']):.1f} ± "
                f"{_f(fpo['paper_return_spread']):.1f})")
-        provisional = " (one seed: provisional)" if int(fpo["n_seeds"]) < 2 else ""
+        n_min = min(judged.n_seeds, judged.n_lag_seeds)
+        provisional = (f" (provisional: {n_min} seed{'s' if n_min > 1 else ''})" if judged.provisional
+                       else "")
         lines.append(f"| {env} | {algo} | {fpo['n_seeds']} | {cost} | {ret} | {cells[0]} | {cells[1]} | "
-                     f"{'; '.join(order)} | {'yes' if ok else 'no'}{provisional} |")
+                     f"{'; '.join(order)} | {'yes' if judged.reproduces else 'no'}{provisional} |")
     return lines
 
 
