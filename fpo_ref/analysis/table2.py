@@ -13,7 +13,11 @@ reads every run folder (``config.json`` and ``progress.csv``) under the SOURCE f
   tasks, one pair of panels per task, each column's mean over seeds (thick) and each seed (thin), the
   paper's Table 2 values as markers with their ± at the end of the curves; cost axes start at 0.
 
-Nothing else in ``--out`` is touched.
+Where a run used has an ``evaluation.json`` (``python -m fpo_ref.deep.evaluate DIR --write``: episodes
+with the Gaussian's mean action and with sampled actions, from its final checkpoint), ``table.md``
+adds a table of those evaluations per cell, mean ± sample std over the seeds evaluated, and
+``table.csv`` the same in its ``eval_*`` columns; the paper reports training episodes only, so these
+are not judged. Nothing else in ``--out`` is touched.
 
 **Columns.** A run's column is its folder's name without ``-seed<N>`` (``fpo``, ``ppo_lag``,
 ``fpo-released``), except that an ``fpo-released`` folder whose ``config.json`` is not the complete
@@ -101,6 +105,11 @@ class Table2Cell:
     verdict: CellVerdict | None
     seed_scores: tuple[tuple[int, float, float], ...] = field(default=(), compare=False)
     """``(seed, cost, return)`` of each run used."""
+    evaluated_seeds: tuple[int, ...] = ()
+    """Seeds of the runs used that have an ``evaluation.json``."""
+    evaluation: dict = field(default_factory=dict, compare=False)
+    """``mode -> (cost, return)`` :class:`SeedSummary` over ``evaluated_seeds``, for the modes
+    ``deterministic`` (the mean action) and ``stochastic`` (sampled actions)."""
 
 
 @dataclass(frozen=True)
@@ -113,6 +122,36 @@ class Table2:
     other_labels: dict = field(compare=False)
     """``label -> number of run folders`` that are not Table 2 columns."""
     sources: tuple[Path, ...]
+
+
+#: What ``evaluate --write`` leaves in a run folder.
+EVALUATION_FILE = "evaluation.json"
+EVAL_MODES = ("deterministic", "stochastic")
+
+
+def _evaluations(runs: Sequence) -> tuple[tuple[int, ...], dict]:
+    """The seeds of ``runs`` with an evaluation file, and per mode the (cost, return) summaries."""
+    import json
+
+    from fpo_ref.deep.report import ReportError
+
+    seeds, values = [], {m: ([], []) for m in EVAL_MODES}
+    for run in runs:
+        path = run.path / EVALUATION_FILE
+        if not path.exists():
+            continue
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+            rows = {m: (float(data[m]["cost_mean"]), float(data[m]["return_mean"])) for m in EVAL_MODES}
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ReportError(f"{path}: not an evaluation file ({exc})") from None
+        seeds.append(run.seed)
+        for m, (cost, ret) in rows.items():
+            values[m][0].append(cost)
+            values[m][1].append(ret)
+    if not seeds:
+        return (), {}
+    return tuple(seeds), {m: (summarise_seeds(c), summarise_seeds(r)) for m, (c, r) in values.items()}
 
 
 def _verdict_word(v: CellVerdict) -> str:
@@ -193,11 +232,13 @@ def load_table2(sources: Sequence[Path]) -> Table2:
                                 (paper.return_mean, paper.return_spread), ordered=column != "ppo_lag",
                                 lag=lag, paper_lag=None if paper_lag is None else
                                 (paper_lag.cost_mean, paper_lag.return_mean))
+            evaluated, evaluation = _evaluations(used)
             cells.append(Table2Cell(
                 env=env, column=column, seeds=tuple(s[0] for s in scores), incomplete_seeds=incomplete,
                 unscored_seeds=unscored, last_epochs=tuple(s[3] for s in scores), total_steps=steps,
                 cost=None if summary is None else summary[0], ret=None if summary is None else summary[1],
-                paper=paper, verdict=verdict, seed_scores=tuple((s[0], s[1], s[2]) for s in scores)))
+                paper=paper, verdict=verdict, seed_scores=tuple((s[0], s[1], s[2]) for s in scores),
+                evaluated_seeds=evaluated, evaluation=evaluation))
             cell_runs[(env, column)] = used
     return Table2(cells=tuple(cells), runs=cell_runs, other_labels=dict(sorted(other.items())),
                   sources=tuple(Path(s) for s in sources))
@@ -278,6 +319,19 @@ def table_markdown(table: Table2, command: str) -> str:
     lines += ["", f"Cells with runs: {len(judged)} of {len(table.cells)}; reproduces: {counts['yes']} yes, "
               f"{counts['no']} no, {counts['open']} open ({sum(v.provisional for v in judged)} provisional). "
               f"Runs used: {n_used}, from {', '.join(f'`{s}`' for s in table.sources)}."]
+    evaluated = [c for c in table.cells if c.evaluated_seeds]
+    if evaluated:
+        lines += ["", "## The final policies, evaluated", "",
+                  "`python -m fpo_ref.deep.evaluate RUN --write` on each run's final checkpoint: 10 episodes "
+                  "with the Gaussian's mean action and 10 with sampled actions (reset seeds 12345 on, none "
+                  "of them a training reset), episode cost and return, mean ± sample std over the seeds "
+                  "evaluated. Not judged: the paper reports training episodes.", "",
+                  "| task | column | seeds evaluated | mean action: cost | mean action: return | "
+                  "sampled: cost | sampled: return |", "|---|---|---:|---:|---:|---:|---:|"]
+        for c in evaluated:
+            det, sto = c.evaluation["deterministic"], c.evaluation["stochastic"]
+            lines.append(f"| {_task(c.env)} | `{c.column}` | {len(c.evaluated_seeds)} | {_ours(det[0])} | "
+                         f"{_ours(det[1])} | {_ours(sto[0])} | {_ours(sto[1])} |")
     other_budget = [c for c in table.cells if c.total_steps not in (None, PAPER_STEPS)]
     if other_budget:
         lines += ["", f"Cells whose runs are not at the paper's budget ({PAPER_STEPS:,} environment steps): "
@@ -301,7 +355,8 @@ CSV_COLUMNS = ("env_id", "task", "column", "n_seeds", "seeds", "last_epochs", "n
                "cost_ci95", "return_mean", "return_std", "return_ci95", "paper_algorithm",
                "paper_cost_mean", "paper_cost_spread", "paper_return_mean", "paper_return_spread",
                "cost_vs_paper", "return_vs_paper", "order", "cost_order_kept", "return_order_kept",
-               "provisional", "reproduces")
+               "provisional", "reproduces", "eval_n_seeds", "eval_det_cost_mean", "eval_det_return_mean",
+               "eval_sto_cost_mean", "eval_sto_return_mean")
 
 
 def _b(x: bool | None) -> str:
@@ -324,11 +379,14 @@ def table_csv(table: Table2) -> str:
                  repr(p.return_spread)] if p else [""] * 5
         judged = ([v.cost_place, v.return_place, v.order_judged, _b(v.cost_order_kept),
                    _b(v.return_order_kept), _b(v.provisional), _b(v.reproduces)] if v else [""] * 7)
+        means = [repr(c.evaluation[m][i].mean) for m in EVAL_MODES for i in (0, 1)] \
+            if c.evaluated_seeds else []
+        evals = [len(c.evaluated_seeds), *(means or [""] * 4)]
         w.writerow([c.env, _task(c.env), c.column, len(c.seeds), join(map(str, c.seeds)),
                     join(map(str, c.last_epochs)), len(c.incomplete_seeds),
                     join(map(str, c.incomplete_seeds)),
                     len(c.unscored_seeds), join(map(str, c.unscored_seeds)),
-                    "" if c.total_steps is None else c.total_steps, *ours, *paper, *judged])
+                    "" if c.total_steps is None else c.total_steps, *ours, *paper, *judged, *evals])
     return buf.getvalue()
 
 

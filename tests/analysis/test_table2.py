@@ -75,6 +75,13 @@ def _make_sources(tmp_path: Path) -> tuple[Path, Path]:
     _run(b, SWIM, "fpo", "fpo", 0, (0.4,) * 3, (150.0,) * 3)
     _run(b, SWIM, "fpo", "fpo", 1, (0.4,) * 3, (150.0,) * 3, tail_episodes=(0, 0, 0))   # unscored
     _run(b, SWIM, "ppo_lag", "ppo_lag", 0, (25.0,) * 3, (60.0,) * 3)
+    # evaluate --write results on Hopper fpo seeds 0 and 2, and on the incomplete seed 3 (left out)
+    for seed, (det, sto) in {0: ((0.0, 1600.0), (1.0, 1400.0)), 2: ((2.0, 1500.0), (3.0, 1300.0)),
+                             3: ((50.0, 0.0), (50.0, 0.0))}.items():
+        modes = {m: {"cost_mean": c, "return_mean": r, "cost_std": 0.0, "return_std": 0.0}
+                 for m, (c, r) in (("deterministic", det), ("stochastic", sto))}
+        data = {"episodes": 10, "seed": 12345, **modes}
+        (a / HOP / f"fpo-seed{seed}" / "evaluation.json").write_text(json.dumps(data), encoding="utf-8")
     return a, b
 
 
@@ -227,3 +234,18 @@ def test_report_help_points_here(capsys):
     with pytest.raises(SystemExit):
         report.main(["--help"])
     assert "python -m fpo_ref.analysis table2" in " ".join(capsys.readouterr().out.split())
+
+
+def test_evaluations_of_the_runs_used_are_tabled_and_not_judged(generated):
+    _, _, md, _, rows = generated
+    fpo = rows[(HOP, "fpo")]
+    assert fpo["eval_n_seeds"] == "2"  # seeds 0 and 2; the incomplete seed 3's file is not read
+    for key, values in (("eval_det_cost_mean", (0.0, 2.0)), ("eval_det_return_mean", (1600.0, 1500.0)),
+                        ("eval_sto_cost_mean", (1.0, 3.0)), ("eval_sto_return_mean", (1400.0, 1300.0))):
+        assert float(fpo[key]) == pytest.approx(statistics.fmean(values), rel=REL), key
+    lag = rows[(HOP, "ppo_lag")]
+    assert lag["eval_n_seeds"] == "0" and lag["eval_det_cost_mean"] == ""
+    assert "## The final policies, evaluated" in md
+    # mean ± sample std over the two seeds: cost 1.00 ± 1.41, return 1550.00 ± 70.71
+    assert ("| HopperVelocity | `fpo` | 2 | 1.00 ± 1.41 | 1550.00 ± 70.71 | 2.00 ± 1.41 | 1350.00 ± 70.71 |"
+            in md)
