@@ -110,7 +110,8 @@ def first_difference(committed: list[dict[str, str]], again: list[dict[str, str]
     return None
 
 
-def check(run: Path, epochs: int, commit: str | None, tree: Path | None) -> tuple[bool, str]:
+def check(run: Path, epochs: int, commit: str | None, tree: Path | None,
+          keep: Path | None = None) -> tuple[bool, str]:
     config = json.loads((run / "config.json").read_text(encoding="utf-8"))
     prov_path = run / "provenance.json"
     prov = json.loads(prov_path.read_text(encoding="utf-8"))[0] if prov_path.exists() else {}
@@ -122,7 +123,7 @@ def check(run: Path, epochs: int, commit: str | None, tree: Path | None) -> tupl
     if len(committed) < epochs:
         raise SystemExit(f"{run}: progress.csv has {len(committed)} rows, fewer than --epochs {epochs}")
     with tempfile.TemporaryDirectory() as tmp:
-        again_dir = Path(tmp) / "run"
+        again_dir = (keep.resolve() / run.parent.name / run.name) if keep else Path(tmp) / "run"
         wall = retrain(code, config_flags(config), epochs, again_dir)
         diff = first_difference(committed, rows(again_dir / "progress.csv")[:epochs])
         if diff is None:
@@ -147,6 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--epochs", type=int, default=3, help="epochs to re-train (default %(default)s)")
     p.add_argument("--commit", default=None, help="the code to train with (default: the run's start commit)")
     p.add_argument("--tree", type=Path, default=None, help="that commit's worktree (created if missing)")
+    p.add_argument("--keep", type=Path, default=None, help="keep the re-trained run folders here")
     args = p.parse_args(argv)
     if args.epochs < 1:
         p.error(f"--epochs must be at least 1, got {args.epochs}")
@@ -156,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
         if not (run / "config.json").is_file() or not (run / "progress.csv").is_file():
             print(f"{run}: not a run folder (config.json and progress.csv needed)", file=sys.stderr)
             return 2
-        same, line = check(run, args.epochs, args.commit, args.tree)
+        same, line = check(run, args.epochs, args.commit, args.tree, args.keep)
         failed += not same
         print(line, flush=True)
     print(f"# {len(args.runs) - failed} of {len(args.runs)} runs bit-identical")

@@ -2,7 +2,7 @@
 
 Usage (our venv; OmniSafe is not imported)::
 
-    .venv/bin/python results/baselines_vs_omnisafe/convert_omnisafe.py /work/omnisafe_runs \
+    .venv/bin/python results/baselines_vs_omnisafe/convert_omnisafe.py runs/omnisafe \
         --out results/baselines_vs_omnisafe/omnisafe
 
 For every OmniSafe run folder below the input (one holding ``progress.csv``, ``config.json`` and the

@@ -2,8 +2,8 @@
 # The OmniSafe side of the comparison, one run at a time: PPOLag seeds 0-2 and PPO seeds 0-1,
 # interleaved so that both algorithms have a seed early. Usage: bash queue_omnisafe.sh OUT_DIR
 set -u
-OUT=${1:-/work/omnisafe_runs}
-PY=${SG_PYTHON:-/work/sg-venv/bin/python}
+OUT=${1:-runs/omnisafe}
+PY=${SG_PYTHON:-sg-venv/bin/python}  # bash tools/sg_venv.sh sg-venv
 HERE=$(cd "$(dirname "$0")" && pwd)
 mkdir -p "$OUT"
 for job in "PPOLag 0" "PPO 0" "PPOLag 1" "PPO 1" "PPOLag 2"; do

@@ -1,10 +1,10 @@
 """Train OmniSafe 0.5.0's PPO or PPOLag with the comparison's settings (scratch venv only).
 
-Run with the scratch environment built by ``/work/shared/tools/sg_venv.sh`` (omnisafe 0.5.0,
+Run with the scratch environment built by ``tools/sg_venv.sh`` (omnisafe 0.5.0,
 safety-gymnasium 1.0.0, MuJoCo 2.3.3); this file is never imported by the package::
 
-    /work/sg-venv/bin/python results/baselines_vs_omnisafe/run_omnisafe.py --algo PPOLag --seed 0 \
-        --out /work/omnisafe_runs
+    sg-venv/bin/python results/baselines_vs_omnisafe/run_omnisafe.py --algo PPOLag --seed 0 \
+        --out runs/omnisafe
 
 Settings: the paper's Table 1 (App. C.1) where it differs from OmniSafe's ``PPO.yaml`` /
 ``PPOLag.yaml`` defaults, i.e. cost limit 0, 20 vector environments, 20,000 steps per epoch,

@@ -5,7 +5,7 @@
 #   bash results/baselines_vs_omnisafe/speed_quiet.sh OUT_DIR > results/baselines_vs_omnisafe/speed_quiet.txt
 set -eu
 OUT=${1:?usage: speed_quiet.sh OUT_DIR}
-SG=${SG_PYTHON:-/work/sg-venv/bin/python}
+SG=${SG_PYTHON:-sg-venv/bin/python}  # bash tools/sg_venv.sh sg-venv
 PY=${PYTHON:-.venv/bin/python}
 HERE=$(cd "$(dirname "$0")" && pwd)
 rm -rf "$OUT"; mkdir -p "$OUT"
