@@ -17,7 +17,7 @@ Independent computations. Reachability is brute force: ``x' in R^pi(x)`` iff som
 ``P_pi^t``, ``t <= S - 1``, is positive at ``(x, x')`` (a shortest path has at most ``S - 1``
 steps; products and sums of non-negative numbers cannot cancel). The CDF and the CVF are solved in
 exact rational arithmetic (``fractions.Fraction``) from the rational model whose float64 rounding
-is the drawn model (every entry has a denominator <= 10^4, see ``proofs_check/strategies.py``), so
+is the drawn model (every entry has a denominator <= 10^4, see ``fpo_ref/conformance/strategies.py``), so
 ``F(x) == 0`` is an exact statement. The Monte-Carlo check samples trajectories with
 ``fpo_ref.tabular.sample_trajectories`` and uses the exact variance
 ``Var[gamma^N] = E[(gamma^2)^N] - F^2`` (the CDF with discount ``gamma^2``) for a 5-sigma bound.

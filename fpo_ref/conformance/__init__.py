@@ -3,14 +3,16 @@
 Other implementations of FPO (ports to OmniSafe, JAX, C++, the authors' code) check their
 functions against fpo-ref's without installing or reading it:
 
-* ``conformance/v1/`` holds one JSON file of cases per function (inputs, exact expected outputs
-  as rationals beside round-trip float64 values, a tolerance, the paper reference and a
-  description), the JSON Schema of the files and a manifest with a sha256 per file;
+* ``fpo_ref/conformance/vectors/v2/`` (package data, beside the frozen ``v1/``) holds one JSON
+  file of cases per function (inputs, exact expected outputs as rationals beside round-trip
+  float64 values, a tolerance, the paper reference and a description), the JSON Schema of the
+  files and a manifest with a sha256 per file;
 * ``python -m fpo_ref.conformance check ADAPTER`` calls an *adapter* (any object with functions
   named as in :mod:`fpo_ref.conformance.protocol`) on every case and prints a table per function;
   ``check fpo_ref`` checks fpo-ref itself, ``--random N`` adds fresh random cases compared
-  against fpo-ref, ``--json`` prints a report for CI, ``--results FILE`` compares outputs that
-  another program wrote;
+  against fpo-ref (Hypothesis, the ``conformance`` extra), ``--json`` prints a report for CI,
+  ``--results FILE`` compares outputs that another program wrote, ``--vectors v1`` checks
+  against the frozen suite v1;
 * ``python -m fpo_ref.conformance export [DIR]`` regenerates the vectors from exact rational
   computations (:mod:`~fpo_ref.conformance.exact_core`, :mod:`~fpo_ref.conformance.exact_tabular`)
   that are independent of the float64 code of ``fpo_ref.core`` and ``fpo_ref.tabular``.

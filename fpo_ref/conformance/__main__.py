@@ -14,6 +14,8 @@ from pathlib import Path
 
 from fpo_ref.conformance.checker import (
     DEFAULT_VECTORS,
+    SUITE_VERSION,
+    SUITE_VERSIONS,
     AdapterError,
     FunctionResult,
     VectorsError,
@@ -33,7 +35,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     e = sub.add_parser("export", help="write the vectors (case files, schema, manifest)")
     e.add_argument("directory", nargs="?", default=str(DEFAULT_VECTORS),
-                   help="output directory (default: conformance/v1 of this source tree)")
+                   help=f"output directory (default: the package's vectors/{SUITE_VERSION})")
     c = sub.add_parser("check", help="check an implementation against the vectors")
     c.add_argument("adapter", nargs="?", help="fpo_ref (the built-in adapter), package.module:object or "
                    "path/to/file.py:object")
@@ -44,7 +46,9 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--float32", action="store_true",
                    help="pass float32 arrays to the core functions and use the float32 tolerances")
     c.add_argument("--only", default=None, metavar="F1,F2", help="check only these protocol functions")
-    c.add_argument("--vectors", default=str(DEFAULT_VECTORS), help="vector directory (default: %(default)s)")
+    c.add_argument("--vectors", default=SUITE_VERSION, metavar="DIR|VERSION",
+                   help=f"a vector directory, or a suite version that ships with fpo-ref "
+                        f"({', '.join(SUITE_VERSIONS)}; default: %(default)s)")
     c.add_argument("--results", default=None, metavar="FILE",
                    help="compare precomputed outputs from FILE (case id -> outputs) instead of an adapter")
     return p

@@ -133,6 +133,10 @@ class FpoRefAdapter:
         from fpo_ref.tabular import trust_region_step
         return trust_region_step(_mdp(P, r, c, d_init, gamma), pi_k, delta).objective
 
+    def problem_11_data_value(self, f, adv_r, adv_f, d, d_0, pi_k, gamma, delta):
+        from fpo_ref.tabular import trust_region_program
+        return trust_region_program(f, adv_r, adv_f, d, d_0, pi_k, gamma, delta).objective
+
     def fpi_fixed_point(self, P, r, c, d_init, gamma, pi_0) -> dict[str, Any]:
         from fpo_ref.tabular import feasible_policy_iteration
         last = feasible_policy_iteration(_mdp(P, r, c, d_init, gamma), pi_0).iterates[-1]

@@ -14,10 +14,11 @@ from fractions import Fraction
 import numpy as np
 
 from fpo_ref.conformance import exact_tabular as ex
-from fpo_ref.conformance.build import make_case
+from fpo_ref.conformance.build import A, make_case
 from fpo_ref.conformance.exact_tabular import Model
 from fpo_ref.conformance.models import NamedModel, findings_models, random_model, random_policy, safe_policy
 from fpo_ref.conformance.protocol import by_name
+from fpo_ref.conformance.rational import StableRng
 from fpo_ref.conformance.tolerances import (
     EXACT,
     program_11_tolerance,
@@ -235,26 +236,146 @@ def _problem_10() -> list[dict]:
                     "Problem (10) = (7) - (8) at the shared solution (Theorem 1, Corollary 1)")
 
 
+def _program_11_tolerance(sol: ex.Program11) -> dict:
+    return program_11_tolerance(sol.value, sol.multipliers, sol.coefficient_sum)
+
+
 def _problem_11() -> list[dict]:
     fn = by_name("problem_11_value")
     cases = []
     named = [*_named(("EX_VALUE", "EX_OUTSIDE_START", "EX_VIOLATING_START", "EX_SHIFT", "EX_UNVISITED"))]
     for slug, m, pi, desc in named:
         for delta, tag in ((Fraction(1, 1000), "delta-0.001"), (Fraction(1, 2), "delta-0.5")):
+            sol = ex.problem_11_solution(m, pi, delta)
             cases.append(make_case(fn, f"{slug}-{tag}", f"{desc}; delta = {delta}", "Problem (11); App. A.3",
-                                   {**_mdp_inputs(m), "pi_k": pi, "delta": delta},
-                                   {"out": ex.problem_11(m, pi, delta)},
-                               program_11_tolerance(m.gamma, _scale(m))))
+                                   {**_mdp_inputs(m), "pi_k": pi, "delta": delta}, {"out": sol.value},
+                                   _program_11_tolerance(sol)))
+    for slug, m, pi, delta, desc in _problem_11_random():
+        sol = ex.problem_11_solution(m, pi, delta)
+        cases.append(make_case(fn, slug, desc, "Problem (11)", {**_mdp_inputs(m), "pi_k": pi, "delta": delta},
+                               {"out": sol.value}, _program_11_tolerance(sol)))
+    return cases
+
+
+def _problem_11_random() -> list[tuple[str, Model, np.ndarray, Fraction, str]]:
+    out = []
     for seed, n_s, n_a, gamma, safe in ((401, 3, 2, "1/2", False), (402, 4, 3, "3/4", True),
                                         (403, 5, 2, "9/10", True), (404, 6, 3, "19/20", False)):
         m = random_model(seed, n_s, n_a, Fraction(gamma), safe_sink=safe)
         pi = random_policy(seed + 1000, n_s, n_a, "full")
         delta = Fraction(1, 20)
-        cases.append(make_case(fn, f"random-s{n_s}a{n_a}-seed{seed}",
-                               f"seeded random model, full-support pi_k, gamma {gamma}; delta = {delta}",
-                               "Problem (11)", {**_mdp_inputs(m), "pi_k": pi, "delta": delta},
-                               {"out": ex.problem_11(m, pi, delta)},
-                               program_11_tolerance(m.gamma, _scale(m))))
+        out.append((f"random-s{n_s}a{n_a}-seed{seed}", m, pi, delta,
+                    f"seeded random model, full-support pi_k, gamma {gamma}; delta = {delta}"))
+    return out
+
+
+#: The smallest |f + adv_f/(1 - gamma)| of a nonzero argument of the positive part in the data
+#: cases: far from 0, so that float64 inputs (``1/3`` rounded) cannot flip its sign.
+_ARGUMENT_MARGIN = Fraction(1, 1000)
+
+
+def _data_case(fn, slug: str, description: str, data: dict) -> dict:
+    """One case of ``problem_11_data_value``; checks that every argument of the positive part (at
+    the states inside, ``f <= 0``) is 0 (``f = adv_f = 0``) or at least ``_ARGUMENT_MARGIN`` away
+    from 0."""
+    f, adv_f, gamma = data["f"], data["adv_f"], data["gamma"]
+    for x in np.flatnonzero([v <= 0 for v in f]):
+        for u in range(adv_f.shape[1]):
+            arg = f[x] + adv_f[x, u] / (1 - gamma)
+            if not (f[x] == 0 and adv_f[x, u] == 0) and abs(arg) < _ARGUMENT_MARGIN:
+                raise ValueError(f"{slug}: the positive part's argument at ({x}, {u}) is {arg}, too close "
+                                 "to 0")
+    sol = ex.problem_11_data(**data)
+    return make_case(fn, slug, description, "Problem (11)", dict(data), {"out": sol.value},
+                     _program_11_tolerance(sol))
+
+
+def _pp_base(**changes) -> dict:
+    """Three states, three actions, gamma 1/2: state 0 inside (F = 0), state 1 outside (F = 1/2),
+    state 2 unreached (d = d_0 = 0). At state 0 the argument of the positive part is 1/4 for u1 (so
+    u1 is fixed at 0) and 0 for u2."""
+    base = {
+        "f": A([0, "1/2", 0]),
+        "adv_r": A([[0, "1/2", "1/4"], ["1/4", "-1/4", 0], [1, -1, 0]]),
+        "adv_f": A([[0, "1/8", 0], ["-1/4", "1/8", "1/8"], ["1/4", "1/4", 0]]),
+        "d": A(["3/5", "2/5", 0]),
+        "d_0": A(["3/5", "1/5", 0]),
+        "pi_k": A([["1/2", "1/4", "1/4"], ["1/3", "1/3", "1/3"], ["1/2", "1/2", 0]]),
+        "gamma": Fraction(1, 2),
+        "delta": Fraction(3, 5),
+    }
+    for key, value in changes.items():
+        base[key] = value if isinstance(value, Fraction) else A(value)
+    return base
+
+
+def _estimated_constants(seed: int, n_s: int, n_a: int, gamma: str) -> tuple[str, dict, str]:
+    """A seeded model's exact constants for a ``pi_k`` that keeps the maximal feasible region, with
+    ``F`` and ``A_F`` turned into estimates: ``F = -1/40`` at every second state of the region (a
+    critic slightly below 0) and ``A_F`` moved by ``-1/16``, 0 or ``+1/16`` per pair. The first seed
+    from ``seed`` on where the region and its complement both carry weight, the program stays
+    feasible, and the positive part has arguments of both signs on ``supp pi_k`` inside the region."""
+    for s in range(seed, seed + 200):
+        m = random_model(s, n_s, n_a, Fraction(gamma), safe_sink=True)
+        pi = safe_policy(m, random_policy(s + 1000, n_s, n_a, "full"))
+        k = ex.problem_11_constants(m, pi)
+        rng = StableRng(s + 2000)
+        f, adv_f = k["f"].copy(), k["adv_f"].copy()
+        inside = [x for x in range(n_s) if f[x] == 0 and k["d"][x] > 0]
+        if not inside or all(f[x] == 0 or k["d"][x] == 0 for x in range(n_s)):
+            continue
+        for i, x in enumerate(inside):
+            if i % 2 == 1:
+                f[x] = Fraction(-1, 40)
+        for x in range(n_s):
+            for u in range(n_a):
+                adv_f[x, u] += Fraction(rng.integers(-1, 2), 16)
+        args = [f[x] + adv_f[x, u] / (1 - m.gamma) for x in inside for u in range(n_a) if pi[x, u] > 0]
+        if not (any(a < 0 for a in args) and any(a > 0 for a in args)):
+            continue
+        data = {**k, "f": f, "adv_f": adv_f, "pi_k": pi, "gamma": m.gamma, "delta": Fraction(1, 2)}
+        try:
+            ex.problem_11_data(**data)
+        except ValueError:
+            continue
+        return (f"estimated-s{n_s}a{n_a}-seed{s}", data,
+                f"seeded random model {s} (S = {n_s}, A = {n_a}, gamma {gamma}), pi_k keeping the maximal "
+                "feasible region: its exact d, d_0 and A with estimated F (-1/40 at every second state of "
+                "the region) and A_F (moved by -1/16, 0 or 1/16); the positive part clips some arguments")
+    raise AssertionError(f"no seed from {seed} gives a usable estimated-constants case")  # pragma: no cover
+
+
+def _problem_11_data() -> list[dict]:
+    fn = by_name("problem_11_data_value")
+    same = "the same optimum as positive-part-inactive, since (.)_+ clips the negative argument"
+    cases = [
+        _data_case(fn, "positive-part-inactive", "state 0 inside with arguments (0, 1/4, 0): (.)_+ changes "
+                   "nothing, u1 is fixed at 0 with or without it; state 1 outside, state 2 unreached",
+                   _pp_base()),
+        _data_case(fn, "positive-part-active", "as positive-part-inactive with A_F(0, u0) = -1/8, argument "
+                   f"-1/4: {same}; without it u0 would pay for u1 (pi(u1) <= pi(u0))",
+                   _pp_base(adv_f=[["-1/8", "1/8", 0], ["-1/4", "1/8", "1/8"], ["1/4", "1/4", 0]])),
+        _data_case(fn, "negative-f", "as positive-part-inactive with F(0) = -1/20 (a critic below 0: still "
+                   f"inside, 1[F <= 0]), arguments (-1/20, 1/5, -1/20): {same}",
+                   _pp_base(f=["-1/20", "1/2", 0])),
+        _data_case(fn, "greedy", "positive-part-inactive with delta = 4: the greedy policy on the free "
+                   "actions fits both budgets, the optimum is the rational 1/5", _pp_base(delta=Fraction(4))),
+        _data_case(fn, "positive-part-across-states",
+                   "two states inside: state 0's argument -1/2 (u0) would pay for state 1's 1/4 (u0) without "
+                   "(.)_+; with it state 1's u0 is fixed at 0",
+                   {"f": A([0, 0]), "adv_r": A([[0, "1/8"], ["1/2", 0]]),
+                    "adv_f": A([["-1/4", 0], ["1/8", 0]]), "d": A(["1/2", "1/2"]), "d_0": A(["1/2", "1/2"]),
+                    "pi_k": A([["1/2", "1/2"], ["1/4", "3/4"]]), "gamma": Fraction(1, 2),
+                    "delta": Fraction(1)}),
+    ]
+    for slug, m, pi, desc in _named(("EX_VALUE", "EX_OUTSIDE_START", "EX_VIOLATING_START")):
+        delta = Fraction(1, 2)
+        data = {**ex.problem_11_constants(m, pi), "pi_k": pi, "gamma": m.gamma, "delta": delta}
+        cases.append(_data_case(fn, f"exact-{slug}", f"the exact constants of {desc}; delta = {delta}: the "
+                                f"optimum of problem_11_value/{slug}-delta-0.5", data))
+    for seed, n_s, n_a, gamma in ((411, 4, 3, "3/4"), (421, 5, 3, "9/10"), (431, 6, 2, "19/20")):
+        slug, data, desc = _estimated_constants(seed, n_s, n_a, gamma)
+        cases.append(_data_case(fn, slug, desc, data))
     return cases
 
 
@@ -294,6 +415,7 @@ TABULAR_BUILDERS: dict[str, Callable[[], list[dict]]] = {
     "problem_8_value": _problem_8,
     "problem_10_value": _problem_10,
     "problem_11_value": _problem_11,
+    "problem_11_data_value": _problem_11_data,
     "fpi_fixed_point": _fpi,
 }
 

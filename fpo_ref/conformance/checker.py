@@ -1,6 +1,7 @@
 """Running an adapter against the vectors: loading, calling, comparing, reporting.
 
-``check`` loads the case files named by the manifest (``conformance/v1/manifest.json``), verifies
+``check`` loads the case files named by the manifest (``fpo_ref/conformance/vectors/v2/manifest.json``
+by default: the vectors are package data, so this works from an installed wheel), verifies
 their sha256 and their schema, calls each protocol function the adapter provides on each of its
 cases, and compares the outputs with the expected values: a case passes when every compared entry
 satisfies ``|got - expected| <= atol + rtol * |expected|`` (bool outputs exactly), the output has
@@ -30,6 +31,9 @@ from fpo_ref.conformance.schema import SchemaError, validate
 
 __all__ = [
     "DEFAULT_VECTORS",
+    "SUITE_VERSION",
+    "SUITE_VERSIONS",
+    "VECTORS_ROOT",
     "AdapterError",
     "CaseResult",
     "FunctionResult",
@@ -39,11 +43,18 @@ __all__ = [
     "compare",
     "load_adapter",
     "load_vectors",
+    "resolve_vectors",
     "run_cases",
 ]
 
-#: The committed vectors of this source tree.
-DEFAULT_VECTORS = Path(__file__).resolve().parents[2] / "conformance" / "v1"
+#: The vectors ship inside the package (package data), one directory per suite version.
+VECTORS_ROOT = Path(__file__).resolve().parent / "vectors"
+#: The suite versions that ship, oldest first; ``v1`` is frozen (docs/conformance.md, changelog).
+SUITE_VERSIONS = ("v1", "v2")
+#: The version that ``export`` writes and ``check`` uses by default.
+SUITE_VERSION = "v2"
+#: The vectors of the current suite version.
+DEFAULT_VECTORS = VECTORS_ROOT / SUITE_VERSION
 #: At most this many failing cases are printed per function (all are in ``--json``).
 MAX_FAILURES_SHOWN = 12
 
@@ -77,9 +88,21 @@ def _read_json(path: Path) -> Any:
         raise VectorsError(f"{path} is not valid JSON: {exc}") from None
 
 
+def resolve_vectors(spec: Path | str) -> Path:
+    """A vector directory: a suite version that ships (``"v1"``, ``"v2"``) unless a directory of
+    that name exists here, else the path itself."""
+    path = Path(spec)
+    if str(spec) in SUITE_VERSIONS and not path.is_dir():
+        return VECTORS_ROOT / str(spec)
+    return path
+
+
 def load_vectors(directory: Path | str = DEFAULT_VECTORS, verify: bool = True) -> Vectors:
-    """Load the manifest and the case files it lists; with ``verify``, check sha256 and schema."""
-    directory = Path(directory)
+    """Load the manifest and the case files it lists; with ``verify``, check sha256 and schema.
+
+    ``directory`` is a path or a shipped suite version (``"v1"``, ``"v2"``).
+    """
+    directory = resolve_vectors(directory)
     manifest = _read_json(directory / "manifest.json")
     schema = _read_json(directory / "schema.json")
     if verify:

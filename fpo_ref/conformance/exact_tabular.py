@@ -17,10 +17,13 @@ from the definitions, independently of :mod:`fpo_ref.tabular`:
   the MDP restricted to the maximal feasible region ``M`` and the actions that stay in it; (8) is
   ``sum_{x in O} d_init(x) F*(x)`` with ``F* = min_pi F^pi`` (its constraint is never active:
   ``F* = 0`` on ``M``, docs/findings.md F-TAB-2); (10) is (7) - (8) (Theorem 1);
-* Problem (11) in closed form per region: the KL-ball optimum of a linear objective is the
-  exponential tilt ``pi(u|x) ~ pi_k(u|x) exp(g(x, u) / (lambda w(x)))``, with ``lambda`` found by
-  bisection so that the KL budget is met (or the greedy policy where it fits the budget); computed
-  in Decimal (irrational, so only its float64 value is written).
+* Problem (11) in closed form per region, on its constants (``problem_11_data``: ``F``, ``A``,
+  ``A_F``, ``d``, ``d_0`` given, as when they are estimates) or on a model's exact constants
+  (``problem_11``): the positive-part constraint fixes actions at 0, and the KL-ball optimum of a
+  linear objective over the rest is the exponential tilt
+  ``pi(u|x) ~ pi_k(u|x) exp(g(x, u) / (lambda w(x)))``, with ``lambda`` found by bisection so that
+  the KL budget is met (or the greedy policy where it fits the budget), certified by the dual
+  function at ``lambda``; computed in Decimal (irrational, so only its float64 value is written).
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from fpo_ref.conformance.rational import dec, dec_context, fr_inverse, fr_solve,
 
 __all__ = [
     "Model",
+    "Program11",
     "absorbing_P",
     "advantage",
     "cdf",
@@ -49,6 +53,9 @@ __all__ = [
     "problem_7",
     "problem_8",
     "problem_11",
+    "problem_11_constants",
+    "problem_11_data",
+    "problem_11_solution",
     "q_value",
     "reachable_set",
     "state_distribution",
@@ -324,29 +331,80 @@ def _d_rows(m: Model, dist: np.ndarray) -> np.ndarray:
     return (m.d_init[:, None] * dist).sum(axis=0)
 
 
+@dataclass(frozen=True)
+class Program11:
+    """The optimum of Problem (11) on given constants, and what its tolerance is derived from.
+
+    ``multipliers`` are the exact multipliers ``lambda`` of the two KL constraints (inside, then
+    outside the region): the derivative of the optimum with respect to that budget, 0 where the
+    budget does not bind. ``coefficient_sum`` is ``G = sum_x max_u |g(x, u)|`` over the free
+    actions (what a residual in the simplex rows moves the objective by). ``dual_bound`` is the
+    dual function at the multipliers, an upper bound on the optimum; ``value`` is the objective of
+    a policy that meets both budgets, a lower bound; their difference certifies ``value``.
+    """
+
+    value: Fraction | decimal.Decimal  # a Fraction where no KL budget binds (the greedy policy fits)
+    multipliers: tuple[decimal.Decimal, decimal.Decimal]
+    coefficient_sum: Fraction
+    dual_bound: Fraction | decimal.Decimal
+    min_kl: tuple[decimal.Decimal, decimal.Decimal]
+
+
+@dataclass(frozen=True)
+class _Group:
+    value: Fraction | decimal.Decimal
+    multiplier: decimal.Decimal
+    dual_bound: Fraction | decimal.Decimal
+    min_kl: decimal.Decimal
+
+
+def _add(a: Fraction | decimal.Decimal, b: Fraction | decimal.Decimal, ctx: decimal.Context
+         ) -> Fraction | decimal.Decimal:
+    """``a + b``, exact where both are Fractions."""
+    if isinstance(a, Fraction) and isinstance(b, Fraction):
+        return a + b
+    return ctx.add(a if isinstance(a, decimal.Decimal) else dec(a, ctx),
+                   b if isinstance(b, decimal.Decimal) else dec(b, ctx))
+
+
 def _tilt_group(g: list[list[Fraction]], q: list[list[Fraction]], w: list[Fraction],
-                budget: Fraction, ctx: decimal.Context) -> decimal.Decimal:
+                budget: Fraction, ctx: decimal.Context) -> _Group:
     """``max sum_x g_x . p_x`` s.t. ``sum_x w_x KL(p_x || q_x) <= budget`` over the simplices of
-    ``supp q_x`` (each list entry is one state: its free actions' coefficients and ``pi_k``)."""
+    the free actions (each list entry is one state: its free actions' coefficients and ``pi_k``,
+    whose mass on them may be below 1 where the positive-part constraint fixes actions at 0).
+
+    The optimum is the exponential tilt ``p_x ~ q_x exp(g_x / (lambda w_x))`` with ``lambda`` the
+    multiplier of the budget, found by bisection on ``log lambda``; the dual function
+    ``lambda budget + sum_x lambda w_x log sum_u q_xu exp(g_xu / (lambda w_x))`` at the returned
+    ``lambda`` bounds the optimum from above.
+    """
     D = decimal.Decimal
     if not g:
-        return D(0)
+        return _Group(Fraction(0), D(0), Fraction(0), D(0))
+    target = dec(budget, ctx)
+    # The lambda -> infinity limit: pi_k renormalised on the free actions, the least KL there is.
+    min_kl = ctx.subtract(D(0), fr_sum_dec([ctx.multiply(dec(wx, ctx), ctx.ln(dec(fr_sum(qx), ctx)))
+                                            for wx, qx in zip(w, q, strict=True)], ctx))
+    if min_kl >= target:
+        raise ValueError(f"Problem (11) has no policy strictly inside the KL budget {budget} (the "
+                         f"least KL on the free actions is {float(min_kl):.6g})")
     gmax = [max(gx) for gx in g]
     greedy_mass = [fr_sum(qu for gu, qu in zip(gx, qx, strict=True) if gu == gm)
                    for gx, qx, gm in zip(g, q, gmax, strict=True)]
     # The lambda -> 0 limit: pi_k restricted to the argmax set; its KL is -log q(argmax).
     kl_greedy = ctx.subtract(D(0), fr_sum_dec([ctx.multiply(dec(wx, ctx), ctx.ln(dec(mx, ctx)))
                                                for wx, mx in zip(w, greedy_mass, strict=True)], ctx))
-    if kl_greedy <= dec(budget, ctx):
-        return dec(fr_sum(gmax), ctx)
+    if kl_greedy <= target:
+        best = fr_sum(gmax)
+        return _Group(best, D(0), best, min_kl)
     g_d = [[dec(v, ctx) for v in gx] for gx in g]
     q_d = [[dec(v, ctx) for v in qx] for qx in q]
     w_d = [dec(v, ctx) for v in w]
     gmax_d = [dec(v, ctx) for v in gmax]
 
-    def tilt(lam: decimal.Decimal) -> tuple[decimal.Decimal, decimal.Decimal]:
-        """(sum w KL, objective) of the tilted policy for this lambda."""
-        kl_total, obj = D(0), D(0)
+    def tilt(lam: decimal.Decimal) -> tuple[decimal.Decimal, decimal.Decimal, decimal.Decimal]:
+        """(sum w KL, objective, dual function) of the tilted policy for this lambda."""
+        kl_total, obj, dual = D(0), D(0), ctx.multiply(lam, target)
         for gx, qx, wx, gm in zip(g_d, q_d, w_d, gmax_d, strict=True):
             scale = ctx.multiply(lam, wx)
             z = [ctx.exp(ctx.divide(ctx.subtract(gu, gm), scale)) for gu in gx]
@@ -357,9 +415,9 @@ def _tilt_group(g: list[list[Fraction]], q: list[list[Fraction]], w: list[Fracti
                              for pu, qu in zip(p, qx, strict=True) if pu > 0], ctx)
             kl_total = ctx.add(kl_total, ctx.multiply(wx, kl))
             obj = ctx.add(obj, fr_sum_dec([ctx.multiply(pu, gu) for pu, gu in zip(p, gx, strict=True)], ctx))
-        return kl_total, obj
+            dual = ctx.add(dual, ctx.add(gm, ctx.multiply(scale, ctx.ln(total))))
+        return kl_total, obj, dual
 
-    target = dec(budget, ctx)
     lo, hi = D(1), D(1)
     while tilt(lo)[0] <= target:  # small lambda: large KL
         lo = ctx.divide(lo, D(2))
@@ -371,7 +429,8 @@ def _tilt_group(g: list[list[Fraction]], q: list[list[Fraction]], w: list[Fracti
             lo = mid
         else:
             hi = mid
-    return tilt(hi)[1]
+    _, obj, dual = tilt(hi)
+    return _Group(obj, hi, dual, min_kl)
 
 
 def fr_sum_dec(values: list[decimal.Decimal], ctx: decimal.Context) -> decimal.Decimal:
@@ -381,34 +440,95 @@ def fr_sum_dec(values: list[decimal.Decimal], ctx: decimal.Context) -> decimal.D
     return total
 
 
-def problem_11(m: Model, pi_k: np.ndarray, delta: Fraction) -> decimal.Decimal:
-    """The optimal value of Problem (11) (see the module docstring), as a Decimal."""
+def _vector(values: np.ndarray, name: str, shape: tuple[int, ...]) -> np.ndarray:
+    arr = np.asarray(values, dtype=object)
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+    return np.array([Fraction(v) for v in arr.reshape(-1)], dtype=object).reshape(shape)
+
+
+def problem_11_data(f: np.ndarray, adv_r: np.ndarray, adv_f: np.ndarray, d: np.ndarray, d_0: np.ndarray,
+                    pi_k: np.ndarray, gamma: Fraction, delta: Fraction) -> Program11:
+    """Problem (11) on its constants, as printed in the paper::
+
+        max_pi  sum_x d(x) 1[f(x) <= 0] E_pi[adv_r(x, .)] - sum_x d_0(x) 1[f(x) > 0] E_pi[adv_f(x, .)]
+        s.t.    sum_x d(x) 1[f(x) <= 0] E_pi[(f(x) + adv_f(x, .)/(1 - gamma))_+] <= 0
+                sum_x d(x) 1[f(x) <= 0] KL(pi || pi_k)[x] <= delta/2
+                sum_x d(x) 1[f(x) > 0]  KL(pi || pi_k)[x] <= delta/2.
+
+    The coefficients ``kappa = d (f + adv_f/(1 - gamma))_+`` are nonnegative constants, so the first
+    constraint holds iff ``pi(u|x) = 0`` wherever ``kappa(x, u) > 0``; a finite KL needs
+    ``pi(u|x) = 0`` where ``pi_k(u|x) = 0`` and ``d(x) > 0``; states with ``d(x) = 0`` (hence
+    ``d_0(x) = 0``, since ``d_0 <= d``) do not enter. Each region is then a KL-ball program over
+    the remaining actions (:func:`_tilt_group`). Raises ``ValueError`` when a state is left with
+    no action or no policy lies strictly inside a budget.
+    """
+    pi_k = np.asarray(pi_k, dtype=object)
+    if pi_k.ndim != 2:
+        raise ValueError(f"pi_k must be (S, A), got shape {pi_k.shape}")
+    n_s, n_a = pi_k.shape
+    f = _vector(f, "f", (n_s,))
+    adv_r, adv_f = _vector(adv_r, "adv_r", (n_s, n_a)), _vector(adv_f, "adv_f", (n_s, n_a))
+    d, d_0, pi_k = _vector(d, "d", (n_s,)), _vector(d_0, "d_0", (n_s,)), _vector(pi_k, "pi_k", (n_s, n_a))
+    gamma, delta = Fraction(gamma), Fraction(delta)
+    if any(v < 0 for v in d) or any(v < 0 for v in d_0):
+        raise ValueError("d and d_0 must be nonnegative")
+    if any(d[x] == 0 and d_0[x] != 0 for x in range(n_s)):
+        raise ValueError("d_0 must vanish where d does (d_0 <= d)")
     ctx = dec_context()
-    f = cdf(m, pi_k)
-    adv = advantage(m, pi_k)
-    adv_f = feasibility_advantage(m, pi_k)
-    inside = feasible_region(m, pi_k)
-    init = np.array([d > 0 for d in m.d_init])
-    active = reachable_set(m, pi_k, init)
-    w = _d_rows(m, state_distribution(m, pi_k))
-    w0 = _d_rows(m, prefix_distribution(m, pi_k))
-    total = decimal.Decimal(0)
+    groups, coefficient_sum = [], Fraction(0)
     for in_region in (True, False):
         g, q, wts = [], [], []
-        for x in range(m.n_states):
-            if not active[x] or bool(inside[x]) != in_region or w[x] == 0:
+        for x in range(n_s):
+            if d[x] == 0 or (f[x] <= 0) != in_region:
                 continue
-            free = [u for u in range(m.n_actions) if pi_k[x, u] > 0
-                    and not (in_region and w[x] * max(f[x] + adv_f[x, u] / (1 - m.gamma), Fraction(0)) > 0)]
-            if in_region:
-                g.append([w[x] * adv[x, u] for u in free])
-            else:
-                g.append([-w0[x] * adv_f[x, u] for u in free])
-            # Inside the region pi_k's actions keep F = 0, so A_F = 0 on supp pi_k and no action of
-            # pi_k is fixed at 0: the free actions are all of supp pi_k, in both regions.
-            if fr_sum(pi_k[x, u] for u in free) != 1:
-                raise AssertionError(f"state {x}: an action of pi_k is excluded from Problem (11)")
+            free = [u for u in range(n_a) if pi_k[x, u] > 0
+                    and not (in_region and d[x] * max(f[x] + adv_f[x, u] / (1 - gamma), Fraction(0)) > 0)]
+            if not free:
+                raise ValueError(f"Problem (11) is infeasible: every action of pi_k at state {x} is fixed "
+                                 "at 0 by the positive-part constraint")
+            gx = [d[x] * adv_r[x, u] if in_region else -d_0[x] * adv_f[x, u] for u in free]
+            coefficient_sum += max(abs(v) for v in gx)
+            g.append(gx)
             q.append([pi_k[x, u] for u in free])
-            wts.append(w[x])
-        total = ctx.add(total, _tilt_group(g, q, wts, delta / 2, ctx))
-    return total
+            wts.append(d[x])
+        groups.append(_tilt_group(g, q, wts, delta / 2, ctx))
+    inside, outside = groups
+    return Program11(_add(inside.value, outside.value, ctx), (inside.multiplier, outside.multiplier),
+                     coefficient_sum, _add(inside.dual_bound, outside.dual_bound, ctx),
+                     (inside.min_kl, outside.min_kl))
+
+
+def problem_11_constants(m: Model, pi_k: np.ndarray) -> dict[str, np.ndarray]:
+    """The constants of Problem (11) for ``pi_k``: ``f = F``, ``adv_r = A``, ``adv_f = A_F`` and the
+    ``d_init``-weighted rows ``d``, ``d_0`` of the state and prefix distributions (exact)."""
+    return {"f": cdf(m, pi_k), "adv_r": advantage(m, pi_k), "adv_f": feasibility_advantage(m, pi_k),
+            "d": _d_rows(m, state_distribution(m, pi_k)), "d_0": _d_rows(m, prefix_distribution(m, pi_k))}
+
+
+def problem_11_solution(m: Model, pi_k: np.ndarray, delta: Fraction) -> Program11:
+    """Problem (11) for a model (see the module docstring): the exact constants of ``pi_k``, then
+    :func:`problem_11_data`.
+
+    On exact constants the positive part never acts: inside the region ``F = 0`` and
+    ``A_F = gamma E[F(x')] >= 0``, so ``(F + A_F/(1 - gamma))_+`` is its argument, and it is 0 on
+    ``supp pi_k`` (``pi_k`` keeps ``F = 0``); the constraint only fixes at 0 actions that ``pi_k``
+    never takes. Both facts are checked here (``AssertionError`` otherwise).
+    """
+    k = problem_11_constants(m, pi_k)
+    inside = feasible_region(m, pi_k)
+    if any((k["f"][x] == 0) != bool(inside[x]) for x in range(m.n_states)):
+        raise AssertionError("the exact CDF is not 0 exactly on the feasible region")
+    for x in np.flatnonzero(inside):
+        for u in range(m.n_actions):
+            arg = k["f"][x] + k["adv_f"][x, u] / (1 - m.gamma)
+            if arg < 0 or (pi_k[x, u] > 0 and k["d"][x] > 0 and arg > 0):
+                raise AssertionError(f"state {x}, action {u}: the positive part of Problem (11) acts on "
+                                     "exact constants")
+    return problem_11_data(pi_k=pi_k, gamma=m.gamma, delta=delta, **k)
+
+
+def problem_11(m: Model, pi_k: np.ndarray, delta: Fraction) -> Fraction | decimal.Decimal:
+    """The optimal value of Problem (11) (see the module docstring): a Decimal, or a Fraction where
+    the greedy policy fits the budgets."""
+    return problem_11_solution(m, pi_k, delta).value

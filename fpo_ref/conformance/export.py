@@ -1,6 +1,7 @@
 """Writing the vectors: one case file per protocol function, the schema and the manifest.
 
-``python -m fpo_ref.conformance export [DIR]`` (default ``conformance/v1``) rebuilds every file
+``python -m fpo_ref.conformance export [DIR]`` (default ``fpo_ref/conformance/vectors/v2``, the
+current suite version; ``v1`` is frozen and no longer generated) rebuilds every file
 from the exact computations; the output depends only on the code (fixed seeds, sorted keys,
 round-trip floats, Decimal for irrational values), so a regenerated tree equals the committed one
 byte for byte unless the suite or fpo-ref's conventions changed. The manifest records the
@@ -17,6 +18,7 @@ from pathlib import Path
 from fpo_ref import __version__
 from fpo_ref.conformance.cases_core import CORE_BUILDERS
 from fpo_ref.conformance.cases_tabular import TABULAR_BUILDERS
+from fpo_ref.conformance.checker import SUITE_VERSION, VECTORS_ROOT
 from fpo_ref.conformance.encoding import dumps
 from fpo_ref.conformance.protocol import PROTOCOL
 from fpo_ref.conformance.schema import SCHEMA, validate
@@ -24,7 +26,6 @@ from fpo_ref.conformance.schema import SCHEMA, validate
 __all__ = ["GROUPS", "SCHEMA_VERSION", "SUITE_VERSION", "build_files", "export"]
 
 SCHEMA_VERSION = "1"
-SUITE_VERSION = "v1"
 #: The protocol functions that have case files, in protocol order.
 GROUPS = tuple(fn.name for fn in PROTOCOL if fn.name in CORE_BUILDERS or fn.name in TABULAR_BUILDERS)
 _REPO = Path(__file__).resolve().parents[2]
@@ -83,8 +84,11 @@ def manifest_for(files: dict[str, str], command: str) -> dict:
             entry.update(kind="cases", function=function, cases=n_cases)
             total += n_cases
         entries[name] = entry
-    # Whether the code that determines the vectors differs from the recorded commit.
-    status = _git("status", "--porcelain", "--", "fpo_ref/core", "fpo_ref/tabular", "fpo_ref/conformance")
+    # Whether the code that determines the vectors differs from the recorded commit (the vectors
+    # themselves excluded: they are being written).
+    vectors = VECTORS_ROOT.relative_to(_REPO).as_posix()
+    status = _git("status", "--porcelain", "--", "fpo_ref/core", "fpo_ref/tabular", "fpo_ref/conformance",
+                  f":(exclude){vectors}")
     manifest = {
         "kind": "manifest",
         "schema_version": SCHEMA_VERSION,
@@ -101,7 +105,7 @@ def manifest_for(files: dict[str, str], command: str) -> dict:
     return manifest
 
 
-COMMAND = "python -m fpo_ref.conformance export conformance/v1"
+COMMAND = f"python -m fpo_ref.conformance export fpo_ref/conformance/vectors/{SUITE_VERSION}"
 
 
 def export(directory: Path | str, command: str = COMMAND) -> dict:

@@ -16,7 +16,8 @@ the rest is reported as "not provided".
 
 Tabular functions receive the model as plain arrays: ``P[x, u, x']`` (dense ``(S, A, S)``),
 ``r[x, u]``, ``c[x]`` (0/1), ``d_init[x]``, ``gamma``, and a policy ``pi[x, u]`` with rows on the
-simplex. Distributions are row vectors and include the ``(1 - gamma)`` factor (see
+simplex; ``problem_11_data_value`` receives Problem (11)'s constants instead of a model.
+Distributions are row vectors and include the ``(1 - gamma)`` factor (see
 ``docs/conformance.md`` for every convention).
 """
 
@@ -136,6 +137,13 @@ TABULAR: tuple[Function, ...] = (
     _tab("problem_11_value", "delta:scalar", _SCALAR, "Problem (11)",
          "the optimal value of Problem (11) with d_init-weighted d^{pi_k} and d_0^{pi_k}",
          with_policy="pi_k"),
+    Function("problem_11_data_value", "tabular",
+             (("f", "array"), ("adv_r", "array"), ("adv_f", "array"), ("d", "array"), ("d_0", "array"),
+              ("pi_k", "array"), ("gamma", "scalar"), ("delta", "scalar")), _SCALAR,
+             "Problem (11) on given constants (its positive-part constraint acts where F or A_F are "
+             "estimates)",
+             "the optimal value of Problem (11) with F = f, A = adv_r, A_F = adv_f (S, A), the weights d, "
+             "d_0 (S,) and the region 1[f <= 0]"),
     _tab("fpi_fixed_point", "", (("feasible_region", "bool"), ("value", "array"), ("cdf", "array"),
                                  ("objective_10", "scalar")),
          "Sec. 4.1 (feasible policy iteration)",

@@ -1,21 +1,23 @@
 """``check --random N``: fresh random cases, compared against fpo-ref on the fly.
 
-Inputs are drawn with Hypothesis, from the shared strategies of ``proofs_check/strategies.py``
-for the tabular functions (random finite MDPs with 2-6 states and policies of every kind) and
-from rollout strategies defined here for the core functions (values with small denominators,
-episode ends and violations anywhere). ``@seed`` makes the draw reproducible: the report prints
-the seed, and ``--random N --seed S`` draws the same cases again (with the same Hypothesis
-version). The expected values are those of the built-in fpo-ref adapter in float64, and the
+Inputs are drawn with Hypothesis, from the strategies of :mod:`fpo_ref.conformance.strategies`
+for the tabular functions (random finite MDPs with 2-6 states and policies of every kind; the
+theorem checks of ``proofs_check`` draw from the same), from rollout strategies defined here for
+the core functions (values with small denominators, episode ends and violations anywhere), and
+for ``problem_11_data_value`` constants as estimates give them (``F`` slightly below 0 inside the
+region, ``A_F`` of either sign). ``@seed`` makes the draw reproducible: the report prints the seed, and
+``--random N --seed S`` draws the same cases again (with the same Hypothesis version). Everything
+is in the package, so the mode runs from an installed wheel with Hypothesis (the ``conformance``
+extra). The expected values are those of the built-in fpo-ref adapter in float64, and the
 tolerances are those of the committed cases doubled (two float64 implementations, each within
-the tolerance of the exact value, are within twice of each other).
+the tolerance of the exact value, are within twice of each other); for Problem (11) the
+multipliers that the tolerance needs are those of fpo-ref's solve.
 """
 
 from __future__ import annotations
 
 import math
-import sys
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -34,21 +36,8 @@ __all__ = ["RANDOM_TOLERANCE_FACTOR", "random_cases", "strategies_available"]
 
 #: Random cases compare two float64 implementations: twice the tolerance of the exact cases.
 RANDOM_TOLERANCE_FACTOR = 2.0
-_REPO = Path(__file__).resolve().parents[2]
 _GAMMAS = (0.5, 2 / 3, 0.75, 0.9, 0.95, 0.99)
 _LAMS = (0.0, 0.5, 0.9, 0.95, 1.0)
-
-
-def _proofs_check_strategies():
-    try:
-        from proofs_check import strategies
-    except ImportError:
-        if (_REPO / "proofs_check" / "strategies.py").exists() and str(_REPO) not in sys.path:
-            sys.path.insert(0, str(_REPO))
-            from proofs_check import strategies
-        else:
-            raise
-    return strategies
 
 
 def strategies_available() -> str | None:
@@ -56,12 +45,8 @@ def strategies_available() -> str | None:
     try:
         import hypothesis  # noqa: F401
     except ImportError:
-        return "--random needs Hypothesis (pip install hypothesis, or fpo-ref's [test] extra)"
-    try:
-        _proofs_check_strategies()
-    except ImportError as exc:
-        return (f"--random draws models with proofs_check/strategies.py of the fpo-ref source tree, which "
-                f"cannot be imported here ({exc}); run it from a checkout of fpo-ref")
+        return ("--random needs Hypothesis: pip install 'fpo-ref[conformance]' (or hypothesis, or "
+                "fpo-ref's [test] extra)")
     return None
 
 
@@ -192,7 +177,7 @@ def _core_strategies() -> dict[str, Callable[[], Any]]:
 def _tabular_strategy(fn: Function):
     from hypothesis import strategies as st
 
-    strategies = _proofs_check_strategies()
+    from fpo_ref.conformance import strategies
 
     @st.composite
     def draw_case(draw):
@@ -210,6 +195,40 @@ def _tabular_strategy(fn: Function):
             elif name == "delta":
                 inputs[name] = draw(st.sampled_from((0.001, 0.05, 0.5)))
         return inputs
+
+    return draw_case()
+
+
+def _problem_11_data_strategy():
+    """Constants of Problem (11) as estimates give them: 1-4 states, each inside the region
+    (``f`` 0 or ``-1/40``, a critic slightly below 0) or outside (``f`` in {1/4, 1/2, 1}), positive
+    weights ``d`` with ``d_0 = d`` inside and ``d_0 <= d`` outside, a full-support ``pi_k``,
+    ``adv_r`` in quarters and ``adv_f`` in sixteenths of either sign, the first action of each
+    state inside never with a positive argument (so that no state loses every action). The
+    positive part then clips some arguments and fixes some actions at 0."""
+    from hypothesis import strategies as st
+
+    @st.composite
+    def draw_case(draw):
+        n_s, n_a = draw(st.integers(1, 4)), draw(st.integers(2, 3))
+        gamma = draw(st.sampled_from((0.5, 0.75, 0.9)))
+        inside = np.array(draw(st.lists(st.booleans(), min_size=n_s, max_size=n_s)))
+        f = np.array([draw(st.sampled_from((0.0, -1 / 40))) if i else draw(st.sampled_from((0.25, 0.5, 1.0)))
+                      for i in inside])
+        weights = np.array(draw(st.lists(st.integers(1, 4), min_size=n_s, max_size=n_s)), dtype=float)
+        d = weights / weights.sum()
+        d_0 = np.where(inside, d, d * np.array(draw(st.lists(st.sampled_from((0.5, 1.0)), min_size=n_s,
+                                                              max_size=n_s))))
+        counts = np.array(draw(st.lists(st.integers(1, 3), min_size=n_s * n_a, max_size=n_s * n_a)),
+                          dtype=float).reshape(n_s, n_a)
+        pi_k = counts / counts.sum(axis=1, keepdims=True)
+        adv_r = np.array(draw(st.lists(st.integers(-4, 4), min_size=n_s * n_a, max_size=n_s * n_a))
+                         ).reshape(n_s, n_a) / 4
+        adv_f = np.array(draw(st.lists(st.integers(-4, 4), min_size=n_s * n_a, max_size=n_s * n_a))
+                         ).reshape(n_s, n_a) / 16
+        adv_f[:, 0] = np.where(inside, -np.abs(adv_f[:, 0]), adv_f[:, 0])
+        return {"f": f, "adv_r": adv_r, "adv_f": adv_f, "d": d, "d_0": d_0, "pi_k": pi_k, "gamma": gamma,
+                "delta": draw(st.sampled_from((0.5, 1.0, 2.0)))}
 
     return draw_case()
 
@@ -248,17 +267,51 @@ def _encode_inputs(fn: Function, inputs: dict) -> dict:
     return out
 
 
-def _tolerance(fn: Function, inputs: dict) -> dict:
+def _program_11_step(fn: Function, inputs: dict):
+    """fpo-ref's solve of a Problem (11) case (its multipliers give the tolerance)."""
+    from fpo_ref.tabular import FiniteMDP, trust_region_program, trust_region_step
+
+    if fn.name == "problem_11_data_value":
+        return trust_region_program(**inputs)
+    mdp = FiniteMDP(inputs["P"], inputs["r"], inputs["c"], inputs["d_init"], inputs["gamma"])
+    return trust_region_step(mdp, inputs["pi_k"], inputs["delta"])
+
+
+def _coefficient_sum(fn: Function, inputs: dict, step: Any) -> float:
+    """``G = sum_x max_u |g(x, u)|`` over the actions of ``pi_k`` at states of positive weight."""
+    from fpo_ref.tabular import (
+        FiniteMDP,
+        advantage,
+        feasibility_advantage,
+        prefix_distribution,
+        state_distribution,
+    )
+
+    pi_k = inputs["pi_k"]
+    if fn.name == "problem_11_data_value":
+        adv_r, adv_f, w, w0 = inputs["adv_r"], inputs["adv_f"], inputs["d"], inputs["d_0"]
+    else:
+        mdp = FiniteMDP(inputs["P"], inputs["r"], inputs["c"], inputs["d_init"], inputs["gamma"])
+        adv_r, adv_f = advantage(mdp, pi_k), feasibility_advantage(mdp, pi_k)
+        w = np.clip(state_distribution(mdp, pi_k, start=mdp.d_init), 0.0, None)
+        w0 = np.clip(prefix_distribution(mdp, pi_k, start=mdp.d_init), 0.0, None)
+    inside = step.feasible_region_k
+    g = np.where(inside, w, 0.0)[:, None] * adv_r - np.where(~inside, w0, 0.0)[:, None] * adv_f
+    return float(np.sum(np.max(np.where((w[:, None] > 0) & (pi_k > 0), np.abs(g), 0.0), axis=1)))
+
+
+def _tolerance(fn: Function, inputs: dict, step: Any = None) -> dict:
     if all(kind == "bool" for _, kind in fn.outputs):
         return {"float64": dict(EXACT)}
     if fn.layer == "core":
         tol = core_tolerance()
+    elif fn.name.startswith("problem_11"):
+        tol = program_11_tolerance(step.objective, (step.multiplier_inside, step.multiplier_outside),
+                                   _coefficient_sum(fn, inputs, step))
     else:
         n_s, gamma = inputs["P"].shape[0], inputs["gamma"]
         scale = float(np.max(np.abs(inputs["r"]), initial=0.0))
-        if fn.name.startswith("problem_11"):
-            tol = program_11_tolerance(gamma, scale)
-        elif fn.name.startswith("problem_") or fn.name == "fpi_fixed_point":
+        if fn.name.startswith("problem_") or fn.name == "fpi_fixed_point":
             tol = program_tolerance(gamma, 1 if fn.name == "problem_8_value" else scale)
         elif fn.name == "cost_value":
             tol = tabular_tolerance(n_s, max(gamma, inputs["gamma_c"]))
@@ -267,9 +320,9 @@ def _tolerance(fn: Function, inputs: dict) -> dict:
     return {prec: {k: v * RANDOM_TOLERANCE_FACTOR for k, v in t.items()} for prec, t in tol.items()}
 
 
-def _expected(fn: Function, reference: Any, inputs: dict) -> dict:
+def _expected(fn: Function, reference: Any, inputs: dict, step: Any = None) -> dict:
     args = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in inputs.items()}
-    raw = getattr(reference, fn.name)(**args)
+    raw = getattr(reference, fn.name)(**args) if step is None else step.objective
     outputs = {"out": raw} if fn.single_output else dict(raw)
     masks: dict[str, Any] = {}
     if fn.name == "fpi_fixed_point":
@@ -294,16 +347,21 @@ def random_cases(fn: Function, n: int, seed: int) -> tuple[list[dict], int]:
 
     if not hasattr(reference, fn.name):
         return [], 0
-    core = _core_strategies()
-    strategy = core[fn.name]() if fn.layer == "core" else _tabular_strategy(fn)
+    if fn.layer == "core":
+        strategy = _core_strategies()[fn.name]()
+    elif fn.name == "problem_11_data_value":
+        strategy = _problem_11_data_strategy()
+    else:
+        strategy = _tabular_strategy(fn)
     cases, rejected = [], 0
     for i, inputs in enumerate(_draw(strategy, n, seed)):
         try:
-            expected = _expected(fn, reference, inputs)
-        except Exception:  # a draw the reference cannot handle (e.g. a solver failure) is skipped
+            step = _program_11_step(fn, inputs) if fn.name.startswith("problem_11") else None
+            expected = _expected(fn, reference, inputs, step)
+            tolerance = _tolerance(fn, inputs, step)
+        except Exception:  # a draw the reference cannot handle (e.g. an infeasible program) is skipped
             rejected += 1
             continue
         cases.append({"id": f"{fn.name}/random-{seed}-{i}", "description": "random case", "paper": fn.paper,
-                      "inputs": _encode_inputs(fn, inputs), "expected": expected,
-                      "tolerance": _tolerance(fn, inputs)})
+                      "inputs": _encode_inputs(fn, inputs), "expected": expected, "tolerance": tolerance})
     return cases, rejected

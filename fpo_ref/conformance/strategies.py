@@ -1,4 +1,9 @@
-"""Hypothesis strategies shared by the theorem checks: small random finite MDPs and policies.
+"""Hypothesis strategies for small random finite MDPs and policies.
+
+The theorem checks of ``proofs_check`` draw from them (``proofs_check/strategies.py`` re-exports
+this module), and so does ``python -m fpo_ref.conformance check ADAPTER --random N``, which is why
+they live in the package: the random mode runs from an installed wheel with the ``conformance``
+extra (Hypothesis), without an fpo-ref checkout. Importing this module needs Hypothesis.
 
 Models have 2-8 states and 2-4 actions, sparse transition supports (1-3 successors per pair) so
 that feasible regions are non-trivial, and probabilities, rewards and ``gamma`` with small

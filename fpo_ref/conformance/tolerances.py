@@ -24,23 +24,35 @@ the stopping tolerance of a correct solver.
   stops within a relative ``1e-9`` of the value scale ``scale/(1 - gamma)`` (an LP's feasibility
   tolerance, a value iteration's stopping rule) errs by at most that; the tolerance is ten times
   it, ``1e-8 * scale/(1 - gamma)``.
-* Problem (11) (``PROGRAM_11_*``): a convex program with exponential-cone (KL) constraints, solved
-  by an interior-point method to a relative gap of ``1e-8`` (Clarabel's default), at a point whose
-  KL budget may be exceeded by up to ``1e-8``; the objective moves by at most about the square
-  root of a budget violation times the advantage scale, so ``1e-6 * scale/(1 - gamma)`` absolute
-  and ``1e-6`` relative.
+* Problem (11) (``program_11_tolerance``): a convex program with exponential-cone (KL)
+  constraints that a port solves with an interior-point (or other conic) solver. The expected
+  values are exact (40 digits, certified by the dual function), so the tolerance is the error of
+  a correct solve that stops with every residual below ``tau = 1e-8`` (``PROGRAM_11_SOLVER_TOL``:
+  Clarabel's, ECOS's and MOSEK's default gap and feasibility tolerances). To first order the
+  optimum ``v`` moves by the duality gap, at most ``tau (1 + |v|)`` (absolute or relative);
+  by ``lambda_r tau`` for a KL budget ``r`` (inside, outside) exceeded by ``tau``, where the
+  multiplier ``lambda_r = dv/d(budget_r)`` is known exactly from the closed form; and by
+  ``G tau`` for simplex rows off by ``tau``, with ``G = sum_x max_u |g(x, u)|`` the objective's
+  coefficients. The tolerance is ``PROGRAM_11_MARGIN = 10`` times that bound,
+  ``atol = 10 tau (1 + |v| + lambda_in + lambda_out + G)``, with no relative part: on the
+  vectors Clarabel's default solve (fpo-ref's) errs by at most 1.05 times the bound (its
+  residuals are scaled), and the tolerance is at most ``1.3e-4 |v|``, so a relative error of
+  1e-3 (let alone 1%) fails every case with ``v != 0``. The tolerance it replaces (``1e-6
+  scale/(1 - gamma)`` plus ``1e-6`` relative, suite v1) admitted 1.2% on one case.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from fractions import Fraction
+from typing import Any
 
 __all__ = [
     "CORE_FLOAT32",
     "CORE_FLOAT64",
     "EXACT",
-    "PROGRAM_11_RTOL",
-    "PROGRAM_11_SCALE",
+    "PROGRAM_11_MARGIN",
+    "PROGRAM_11_SOLVER_TOL",
     "core_tolerance",
     "program_11_tolerance",
     "program_tolerance",
@@ -53,10 +65,12 @@ CORE_FLOAT64 = {"atol": 1e-12, "rtol": 1e-12}
 CORE_FLOAT32 = {"atol": 1e-4, "rtol": 1e-4}
 #: Bool outputs compare exactly.
 EXACT = {"atol": 0.0, "rtol": 0.0}
-#: Relative accuracy of a correct solver of Problem (11) (Clarabel's default gap 1e-8, x100).
-PROGRAM_11_RTOL = 1e-6
-#: Absolute accuracy of Problem (11), in units of scale/(1 - gamma).
-PROGRAM_11_SCALE = 1e-6
+#: Residual tolerance of a correct solve of Problem (11): gap, KL budgets and simplex rows (Clarabel's,
+#: ECOS's and MOSEK's defaults are 1e-8).
+PROGRAM_11_SOLVER_TOL = 1e-8
+#: Margin over the first-order error bound of such a solve; Clarabel's default solve reaches 1.05
+#: times the bound on the committed cases, so the margin leaves it at about a tenth of the tolerance.
+PROGRAM_11_MARGIN = 10.0
 
 _EPS64 = 2.0**-52
 
@@ -77,10 +91,16 @@ def program_tolerance(gamma: Fraction | float, scale: Fraction | float = 1) -> d
     return {"float64": {"atol": float(f"{atol:.3g}"), "rtol": 0.0}}
 
 
-def program_11_tolerance(gamma: Fraction | float, scale: Fraction | float = 1) -> dict:
-    """``1e-6 * scale / (1 - gamma)`` absolute plus ``1e-6`` relative, for Problem (11)."""
-    atol = PROGRAM_11_SCALE * _scale(scale) / (1 - float(gamma))
-    return {"float64": {"atol": float(f"{atol:.3g}"), "rtol": PROGRAM_11_RTOL}}
+def program_11_tolerance(value: Any, multipliers: Sequence[Any], coefficient_sum: Any) -> dict:
+    """``10 * 1e-8 * (1 + |v| + lambda_in + lambda_out + G)`` absolute, no relative part, for the
+    optimum ``v`` of Problem (11) with KL multipliers ``multipliers`` and coefficient sum ``G``."""
+    lams = [float(lam) for lam in multipliers]
+    if len(lams) != 2 or any(not lam >= 0 for lam in lams):
+        raise ValueError(f"multipliers must be the two nonnegative KL multipliers, got {multipliers!r}")
+    if not float(coefficient_sum) >= 0:
+        raise ValueError(f"coefficient_sum must be nonnegative, got {coefficient_sum!r}")
+    bound = PROGRAM_11_SOLVER_TOL * (1 + abs(float(value)) + sum(lams) + float(coefficient_sum))
+    return {"float64": {"atol": float(f"{PROGRAM_11_MARGIN * bound:.3g}"), "rtol": 0.0}}
 
 
 def core_tolerance() -> dict:

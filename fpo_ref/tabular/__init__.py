@@ -5,7 +5,8 @@ Public API (see ``docs/equations.md`` for the paper object behind each name)::
     FiniteMDP, value, q_value, advantage, cdf, feasibility_advantage, cost_value,
     reachable_set, feasible_region, max_feasible_region, safe_actions, absorbing_mdp,
     state_distribution, prefix_distribution, solve_inside, solve_outside, region_wise_step,
-    feasible_policy_iteration, trust_region_step, random_mdp, random_policy, grid_world
+    feasible_policy_iteration, trust_region_step, trust_region_program, random_mdp, random_policy,
+    grid_world
 """
 
 from fpo_ref.tabular.distributions import absorbing_mdp, prefix_distribution, state_distribution
@@ -37,7 +38,7 @@ from fpo_ref.tabular.reachability import (
     safe_actions,
 )
 from fpo_ref.tabular.simulate import sample_trajectories
-from fpo_ref.tabular.trust_region import TrustRegionStep, trust_region_step
+from fpo_ref.tabular.trust_region import TrustRegionStep, trust_region_program, trust_region_step
 
 __all__ = [
     "PROB_ATOL",
@@ -72,6 +73,7 @@ __all__ = [
     "solve_inside",
     "solve_outside",
     "state_distribution",
+    "trust_region_program",
     "trust_region_step",
     "value",
 ]

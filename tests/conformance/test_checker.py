@@ -102,8 +102,21 @@ def test_cli_exit_codes_and_table(capsys):
     assert main(["check", "conformance.adapters.conventions:printed_sign"]) == 1
     out = capsys.readouterr().out
     assert "region_wise_advantage/printed-sign:" in out and "result: FAIL" in out
-    assert re.search(r"^not provided \(30\): cdf_target, cdf_td_error, gae, ", out, re.M)
-    assert "1 functions checked, 1 with failures, 30 not provided" in out
+    assert re.search(r"^not provided \(31\): cdf_target, cdf_td_error, gae, ", out, re.M)
+    assert "1 functions checked, 1 with failures, 31 not provided" in out
+
+
+def test_the_frozen_v1_is_checked_by_name(capsys):
+    """``--vectors v1`` checks against the frozen suite v1 that ships beside v2 (without
+    problem_11_data_value, with v1's Problem (11) tolerances)."""
+    assert main(["check", "fpo_ref", "--vectors", "v1", "--only", "problem_11_value,gae", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["suite_version"] == "v1"
+    p11 = next(f for f in report["functions"] if f["function"] == "problem_11_value")
+    assert p11["max_rtol"] == 1e-6  # v1's tolerance
+    assert main(["check", "fpo_ref", "--only", "problem_11_value", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["suite_version"] == "v2" and report["functions"][0]["max_rtol"] == 0.0
 
 
 def test_json_report(capsys):
@@ -218,11 +231,13 @@ def test_float32_mode(capsys):
 
 
 def test_random_mode_passes_fpo_ref_and_flags_a_port_with_the_seed(capsys):
-    assert main(["check", "fpo_ref", "--random", "4", "--seed", "7", "--only",
-                 "gae,cdf_gae,cdf,prefix_distribution,problem_7_value"]) == 0
+    only = "gae,cdf_gae,cdf,prefix_distribution,problem_7_value,problem_11_value,problem_11_data_value"
+    assert main(["check", "fpo_ref", "--random", "4", "--seed", "7", "--only", only]) == 0
     out = capsys.readouterr().out
     assert "seed 7 (reproduce with --random 4 --seed 7)" in out
     assert re.search(r"^cdf_gae \(random\)\s+core\s+4\s+4\s", out, re.M)
+    # Draws with an infeasible Problem (11) are skipped: some of the 4, all of the rest pass.
+    assert re.search(r"^problem_11_data_value \(random\)\s+tabular\s+([1-4])\s+\1\s", out, re.M)
     port = "conformance.adapters.conventions:printed_sign"
     assert main(["check", port, "--random", "25", "--seed", "3"]) == 1
     out = capsys.readouterr().out

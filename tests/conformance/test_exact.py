@@ -170,3 +170,122 @@ def test_problem_11_closed_form_on_one_state():
         mid = math.sqrt(lo * hi)
         lo, hi = (mid, hi) if kl(mid)[0] > float(delta) / 2 else (lo, mid)
     assert float(et.problem_11(m, pi_k, delta)) == pytest.approx(kl(hi)[1], rel=1e-12)
+
+
+# ---- Problem (11) --------------------------------------------------------------------------------
+
+#: The dual function at the returned multipliers and the objective of the returned (feasible)
+#: policy bracket the optimum; with 120 bisection steps on log(lambda) in 40-digit Decimal they
+#: agree to about 1e-36 (absolute, values of size <= 1), so 1e-30 leaves a margin.
+DUAL_GAP_TOL = 1e-30
+
+
+def _exact_inputs(case: dict) -> dict:
+    """A case's inputs as exact rationals (its ``exact`` strings), arrays as object arrays."""
+    out = {}
+    for name, value in case["inputs"].items():
+        if value["dtype"] == "bool":
+            out[name] = np.array(value["data"], dtype=bool).reshape(value["shape"])
+            continue
+        arr = np.array([Fraction(e) for e in value["exact"]], dtype=object).reshape(value["shape"])
+        out[name] = arr[()] if arr.ndim == 0 else arr
+    return out
+
+
+def _problem_11_cases(name: str) -> list[dict]:
+    from fpo_ref.conformance.checker import load_vectors
+
+    return load_vectors().files[name]["cases"]
+
+
+def _solution(name: str, case: dict) -> et.Program11:
+    k = _exact_inputs(case)
+    if name == "problem_11_data_value":
+        return et.problem_11_data(**k)
+    m = et.Model(k["P"], k["r"], k["c"], k["d_init"], k["gamma"])
+    return et.problem_11_solution(m, k["pi_k"], k["delta"])
+
+
+@pytest.mark.parametrize("name", ["problem_11_value", "problem_11_data_value"])
+def test_problem_11_values_are_certified_by_the_dual_and_written_as_computed(name):
+    """Recomputed from each committed case's exact inputs: the dual bound minus the value is in
+    [0, 1e-30], the written float is the value rounded, and the written tolerance is the one that
+    ``program_11_tolerance`` derives from the multipliers."""
+    from fpo_ref.conformance.tolerances import program_11_tolerance
+
+    for case in _problem_11_cases(name):
+        sol = _solution(name, case)
+        gap = float(Fraction(sol.dual_bound) - Fraction(sol.value))
+        assert 0 <= gap <= DUAL_GAP_TOL, (case["id"], gap)
+        assert float(sol.value) == case["expected"]["out"]["data"][0], case["id"]
+        tol = program_11_tolerance(sol.value, sol.multipliers, sol.coefficient_sum)
+        assert case["tolerance"] == tol, case["id"]
+
+
+def test_problem_11_data_equals_a_literal_cvxpy_formulation():
+    """Every data case against :func:`literal_problem_11` (all of pi_k's actions as variables, the
+    constraints as written) solved by Clarabel at 1e-10: within a tenth of the case's tolerance."""
+    from fpo_ref.conformance.checker import decode_inputs
+    from fpo_ref.conformance.protocol import by_name
+    from tests.conformance._problem_11 import TIGHT, literal_problem_11
+
+    fn = by_name("problem_11_data_value")
+    for case in _problem_11_cases(fn.name):
+        got = literal_problem_11(**decode_inputs(fn, case), solver_options=TIGHT)
+        expected = case["expected"]["out"]["data"][0]
+        assert abs(got - expected) <= 0.1 * case["tolerance"]["float64"]["atol"], (case["id"], got, expected)
+
+
+def test_problem_11_data_hand_examples():
+    """The small cases by hand. ``greedy``: with delta = 4 the argmax actions fit both budgets:
+    inside only u0, u2 are free (u1's argument is 1/4), the best is u2 with g = 3/5 * 1/4 = 3/20
+    (KL log 4 * 3/5 < 2); outside g = -1/5 * A_F = (1/20, -1/40, -1/40), u0 with KL 2/5 log 3 < 2;
+    the optimum is 3/20 + 1/20 = 1/5. ``positive-part-across-states``: state 1's u0 is fixed, so its
+    g is 0, state 0 takes u1 (g = 1/16) at KL 1/2 log 2 + 1/2 log(4/3) < 1/2: the optimum is 1/16.
+    The three side-by-side cases differ only where (.)_+ clips, so they share one optimum."""
+    cases = {c["id"].split("/")[1]: c for c in _problem_11_cases("problem_11_data_value")}
+    assert Fraction(cases["greedy"]["expected"]["out"]["exact"][0]) == Fraction(1, 5)
+    assert Fraction(cases["positive-part-across-states"]["expected"]["out"]["exact"][0]) == Fraction(1, 16)
+    side_by_side = ("positive-part-inactive", "positive-part-active", "negative-f")
+    values = {cases[s]["expected"]["out"]["data"][0] for s in side_by_side}
+    assert len(values) == 1
+    exact = {c["id"].split("/")[1]: c for c in _problem_11_cases("problem_11_value")}
+    for name in ("EX_VALUE", "EX_OUTSIDE_START", "EX_VIOLATING_START"):
+        assert (cases[f"exact-{name}"]["expected"]["out"]["data"]
+                == exact[f"{name}-delta-0.5"]["expected"]["out"]["data"]), name
+
+
+@pytest.mark.parametrize("kind", ["full", "sparse", "deterministic", "safe"])
+def test_the_positive_part_never_acts_on_exact_constants(kind):
+    """Why ``problem_11_data_value`` exists: on a model's exact constants, inside the region F = 0
+    and A_F = gamma E[F(x')] >= 0, so every argument F + A_F/(1 - gamma) is >= 0 ((.)_+ is the
+    identity) and it is 0 on supp pi_k; the model-level cases cannot tell a port without (.)_+."""
+    n_inside = 0
+    for seed in range(500, 512):
+        n_s, n_a = 3 + seed % 4, 2 + seed % 2
+        m = random_model(seed, n_s, n_a, Fraction(9, 10), safe_sink=True)
+        pi = random_policy(seed + 1000, n_s, n_a, "full" if kind == "safe" else kind)
+        if kind == "safe":
+            pi = safe_policy(m, pi)
+        k = et.problem_11_constants(m, pi)
+        for x in np.flatnonzero(et.feasible_region(m, pi)):
+            n_inside += 1
+            assert k["f"][x] == 0
+            for u in range(n_a):
+                arg = k["f"][x] + k["adv_f"][x, u] / (1 - m.gamma)
+                assert arg >= 0
+                assert arg == 0 or pi[x, u] == 0
+    assert n_inside > 0
+
+
+def test_problem_11_data_refuses_infeasible_and_malformed_constants():
+    base = {"f": fr_array([0]), "adv_r": fr_array([[0, 1]]), "adv_f": fr_array([["1/8", "1/8"]]),
+            "d": fr_array([1]), "d_0": fr_array([1]), "pi_k": fr_array([[H, H]]), "gamma": H, "delta": H}
+    with pytest.raises(ValueError, match="every action of pi_k at state 0"):
+        et.problem_11_data(**base)
+    with pytest.raises(ValueError, match="no policy strictly inside the KL budget"):
+        et.problem_11_data(**{**base, "adv_f": fr_array([[0, "1/8"]]), "delta": Fraction(1, 100)})
+    with pytest.raises(ValueError, match="d_0 must vanish where d does"):
+        et.problem_11_data(**{**base, "d": fr_array([0]), "adv_f": fr_array([[0, 0]])})
+    with pytest.raises(ValueError, match="adv_f must have shape"):
+        et.problem_11_data(**{**base, "adv_f": fr_array([0, 0])})

@@ -16,7 +16,8 @@ import pytest
 from fpo_ref import core
 from fpo_ref.conformance.builtin import FpoRefAdapter
 from fpo_ref.conformance.checker import load_vectors, run_cases
-from fpo_ref.conformance.protocol import PROTOCOL
+from fpo_ref.conformance.protocol import PROTOCOL, by_name
+from tests.conformance._problem_11 import literal_problem_11
 
 REF = FpoRefAdapter()
 
@@ -214,6 +215,13 @@ TABULAR_MUTANTS = {
     "problem_10_value": {"(7) + (8)": lambda **k: REF.problem_7_value(**k) + REF.problem_8_value(**k)},
     "problem_11_value": {"delta ignored (fixed 0.05)": lambda delta, **k: REF.problem_11_value(
         delta=0.05, **k)},
+    "problem_11_data_value": {
+        "no positive part": lambda **k: literal_problem_11(**k, positive_part=False),
+        "positive-part constraint dropped": lambda **k: literal_problem_11(**k, constraint=False),
+        "region f < 0 (strict)": lambda **k: literal_problem_11(**k, strict_region=True),
+        "d in place of d_0 in the objective": lambda **k: literal_problem_11(**k, d_in_objective=True),
+        "one KL budget delta/2 for both regions": lambda delta, **k: literal_problem_11(delta=delta / 2, **k),
+    },
     "fpi_fixed_point": {"pi_0's own quantities": lambda P, r, c, d_init, gamma, pi_0: {
         "feasible_region": REF.feasible_region(P, r, c, d_init, gamma, pi_0),
         "value": REF.value(P, r, c, d_init, gamma, pi_0), "cdf": REF.cdf(P, r, c, d_init, gamma, pi_0),
@@ -257,3 +265,73 @@ def test_returning_the_input_or_zeros_fails(fn, vectors):
 
     assert _fails(fn.name, identity, vectors), f"{fn.name}: returning {first} passes"
     assert _fails(fn.name, zeros, vectors), f"{fn.name}: returning zeros passes"
+
+
+#: The data cases where the positive part clips a negative argument, so that a port without it
+#: must fail (and the one beside them where nothing is clipped, which it must pass).
+POSITIVE_PART_ACTIVE = ("positive-part-active", "negative-f", "positive-part-across-states")
+POSITIVE_PART_INACTIVE = ("positive-part-inactive", "greedy", "exact-EX_VALUE", "exact-EX_OUTSIDE_START",
+                          "exact-EX_VIOLATING_START")
+#: "More than the tolerance" by a wide margin: a port without (.)_+ is off by at least this many
+#: tolerances on each active case (it is off by 1e-2 to 2e-1 absolute, tolerances are ~1e-7).
+MUTANT_MARGIN = 1000.0
+
+
+def test_a_port_without_the_positive_part_fails_exactly_where_it_acts(vectors):
+    """Side by side: dropping (.)_+ changes the optimum by more than 1000 tolerances on the cases
+    where an argument is negative, and by less than the tolerance where none is (there it computes
+    the same program). The literal formulation with (.)_+ passes all of them."""
+    fn = by_name("problem_11_data_value")
+    (res,) = run_cases(SimpleNamespace(problem_11_data_value=lambda **k: literal_problem_11(
+        **k, positive_part=False)), vectors, [fn.name])
+    by_slug = {c.id.split("/")[1]: c for c in res.cases}
+    for slug in POSITIVE_PART_ACTIVE:
+        assert not by_slug[slug].passed and by_slug[slug].ratio > MUTANT_MARGIN, slug
+    for slug in POSITIVE_PART_INACTIVE:
+        assert by_slug[slug].passed, (slug, by_slug[slug].reason)
+    (ok,) = run_cases(SimpleNamespace(problem_11_data_value=literal_problem_11), vectors, [fn.name])
+    assert ok.status == "pass", [(c.id, c.reason) for c in ok.failed]
+
+
+def test_the_model_level_cases_cannot_see_the_positive_part(vectors):
+    """On a model's exact constants (.)_+ never acts (test_exact), so a model-level port without it
+    passes every problem_11_value case: the reason the data-level cases exist."""
+    from fpo_ref import tabular as tab
+
+    def no_positive_part(P, r, c, d_init, gamma, pi_k, delta):
+        mdp = tab.FiniteMDP(P, r, c, d_init, gamma)
+        region = tab.feasible_region(mdp, pi_k)
+        reached = tab.reachable_set(mdp, pi_k, mdp.init_support)
+        d = np.where(reached, np.clip(tab.state_distribution(mdp, pi_k, start=d_init), 0.0, None), 0.0)
+        d_0 = np.where(reached, np.clip(tab.prefix_distribution(mdp, pi_k, start=d_init), 0.0, None), 0.0)
+        f = np.where(region, 0.0, tab.cdf(mdp, pi_k))
+        return literal_problem_11(f, tab.advantage(mdp, pi_k), tab.feasibility_advantage(mdp, pi_k), d, d_0,
+                                  pi_k, gamma, delta, positive_part=False)
+
+    (res,) = run_cases(SimpleNamespace(problem_11_value=no_positive_part), vectors, ["problem_11_value"])
+    assert res.status == "pass", [(c.id, c.reason) for c in res.failed]
+
+
+@pytest.mark.parametrize("name", ["problem_11_value", "problem_11_data_value"])
+@pytest.mark.parametrize("error", [1e-2, 1e-3])
+def test_a_relative_error_of_a_percent_or_a_permille_fails_every_problem_11_case(name, error, vectors):
+    """The derived tolerances (docs/conformance.md) are below 1.3e-4 |v|: fpo-ref's optimum times
+    1 + 1e-2 or 1 + 1e-3 fails every case."""
+    port = SimpleNamespace(**{name: lambda **k: (1 + error) * getattr(REF, name)(**k)})
+    (res,) = run_cases(port, vectors, [name])
+    assert not any(c.passed for c in res.cases), [c.id for c in res.cases if c.passed]
+
+
+def test_random_cases_of_the_data_program_catch_a_port_without_the_positive_part():
+    """``check --random``'s draws of Problem (11)'s constants (estimates: F slightly below 0, A_F of
+    either sign) catch the port without (.)_+ on some draws, and pass the literal formulation."""
+    from fpo_ref.conformance.checker import run_case
+    from fpo_ref.conformance.randomized import random_cases
+
+    fn = by_name("problem_11_data_value")
+    cases, _ = random_cases(fn, 25, 5)
+    assert len(cases) >= 20
+    literal = SimpleNamespace(problem_11_data_value=literal_problem_11)
+    no_pp = SimpleNamespace(problem_11_data_value=lambda **k: literal_problem_11(**k, positive_part=False))
+    assert all(run_case(literal, fn, c).passed for c in cases)
+    assert sum(not run_case(no_pp, fn, c).passed for c in cases) >= 3

@@ -1,10 +1,12 @@
-"""The committed vectors: regeneration, schema, manifest, exactness of the written numbers, size.
+"""The committed vectors: regeneration, schema, manifest, exactness of the written numbers, size,
+and the frozen suite v1 beside the current v2.
 
-The regeneration test is the regression fixture the conformance issue asks for: it rebuilds every
-file from the exact computations and fails if any differs from ``conformance/v1``, so a change to
-fpo-ref's conventions (or to the suite) cannot go unnoticed. The expected values themselves are
-checked against independent computations in ``test_exact.py`` and by running fpo-ref on them
-(``test_checker.py``).
+The regeneration test rebuilds every file from the exact computations and fails if any differs
+from ``fpo_ref/conformance/vectors/v2``, so a change to fpo-ref's conventions (or to the suite)
+cannot go unnoticed. ``v1`` is no longer generated: its files must keep their manifest hashes, and
+v2 must equal v1 except for the changes of the changelog in docs/conformance.md. The expected
+values themselves are checked against independent computations in ``test_exact.py`` and by
+running fpo-ref on them (``test_checker.py``).
 """
 
 from __future__ import annotations
@@ -17,14 +19,26 @@ from pathlib import Path
 
 import pytest
 
-from fpo_ref.conformance.checker import DEFAULT_VECTORS, load_vectors
+from fpo_ref.conformance.checker import (
+    DEFAULT_VECTORS,
+    SUITE_VERSION,
+    SUITE_VERSIONS,
+    VECTORS_ROOT,
+    load_adapter,
+    load_vectors,
+    run_cases,
+)
 from fpo_ref.conformance.encoding import decode
 from fpo_ref.conformance.export import GROUPS, build_files, manifest_for
 from fpo_ref.conformance.protocol import PROTOCOL, by_name
 from fpo_ref.conformance.schema import SCHEMA, SchemaError, validate
 
-#: The committed vectors must stay small enough to review and to ship (issue: well under 2 MB).
+#: Each version of the vectors must stay small enough to review and to ship in the wheel (under 2 MB).
 MAX_TOTAL_BYTES = 2_000_000
+V1 = VECTORS_ROOT / "v1"
+#: v1 -> v2 (docs/conformance.md, changelog): the files whose content changed, and the new ones.
+V2_CHANGED = {"schema.json", "tabular.problem_11_value.json"}
+V2_ADDED = {"tabular.problem_11_data_value.json"}
 #: Manifest fields that describe the source tree the vectors were generated from, not their content.
 VOLATILE_MANIFEST_FIELDS = ("fpo_ref_commit", "source_modified_since_commit")
 
@@ -58,7 +72,8 @@ def test_manifest_matches_a_fresh_export(regenerated):
 
 def test_manifest_lists_every_file_with_its_sha256_and_the_provenance():
     manifest = json.loads((DEFAULT_VECTORS / "manifest.json").read_text())
-    assert manifest["generated_by"] == "python -m fpo_ref.conformance export conformance/v1"
+    assert manifest["generated_by"] == "python -m fpo_ref.conformance export fpo_ref/conformance/vectors/v2"
+    assert manifest["suite_version"] == SUITE_VERSION == DEFAULT_VECTORS.name == SUITE_VERSIONS[-1]
     assert len(manifest["fpo_ref_commit"]) == 40 or manifest["fpo_ref_commit"] == "unknown"
     for name, meta in manifest["files"].items():
         raw = (DEFAULT_VECTORS / name).read_bytes()
@@ -130,16 +145,58 @@ def test_cases_are_consistent_with_the_protocol_and_the_written_floats_are_the_e
 
 
 def test_most_expected_values_are_exact_rationals():
-    """Only irrational results (non-integer beta, Problem (11)) lack an exact value."""
+    """Only irrational results (non-integer beta, Problem (11) with a binding budget) lack an exact
+    value; Problem (11) where the greedy policy fits is a rational."""
     vectors = load_vectors()
     inexact = {case["id"] for doc in vectors.files.values() for case in doc["cases"]
                if any("exact" not in v or None in v["exact"] for v in case["expected"].values()
                       if v["dtype"] == "float64")}
-    allowed = {i for i in inexact if i.startswith("problem_11_value/") or "beta-half" in i
-               or "table1" in i or i.startswith(("released_advantage/mixed", "region_weight/table1-beta"))}
+    allowed = {i for i in inexact if i.startswith(("problem_11_value/", "problem_11_data_value/"))
+               or "beta-half" in i or "table1" in i
+               or i.startswith(("released_advantage/mixed", "region_weight/table1-beta"))}
     assert inexact == allowed
+    assert "problem_11_data_value/greedy" not in inexact
 
 
 def test_vectors_are_small():
-    total = sum(p.stat().st_size for p in Path(DEFAULT_VECTORS).glob("*.json"))
-    assert total < MAX_TOTAL_BYTES
+    for version in SUITE_VERSIONS:
+        total = sum(p.stat().st_size for p in Path(VECTORS_ROOT / version).glob("*.json"))
+        assert total < MAX_TOTAL_BYTES, version
+
+
+# ---- the frozen v1 -------------------------------------------------------------------------------
+
+
+def test_v1_is_frozen_and_readable():
+    """Its files keep the hashes of its manifest, validate against its own schema, and load."""
+    manifest = json.loads((V1 / "manifest.json").read_text())
+    assert manifest["suite_version"] == "v1"
+    assert {p.name for p in V1.glob("*.json")} == {*manifest["files"], "manifest.json"}
+    for name, meta in manifest["files"].items():
+        assert hashlib.sha256((V1 / name).read_bytes()).hexdigest() == meta["sha256"], name
+    vectors = load_vectors("v1")  # verifies hashes and its on-disk schema (suite_version "v1")
+    assert sum(len(doc["cases"]) for doc in vectors.files.values()) == manifest["total_cases"] == 317
+    with pytest.raises(SchemaError):
+        validate(manifest)  # the current schema names v2
+
+
+def test_v2_equals_v1_except_the_changelog():
+    """Every file of v1 is in v2 byte for byte, except Problem (11)'s, where only the tolerances
+    changed (ids, inputs and expected values equal), and the schema, which names v2."""
+    v1 = {p.name: p.read_text(encoding="utf-8") for p in V1.glob("*.json") if p.name != "manifest.json"}
+    v2 = {n: t for n, t in _committed().items() if n != "manifest.json"}
+    assert set(v2) == set(v1) | V2_ADDED
+    assert {n for n in v1 if v1[n] != v2[n]} == V2_CHANGED
+    old, new = (json.loads(v["tabular.problem_11_value.json"])["cases"] for v in (v1, v2))
+    assert [c["id"] for c in old] == [c["id"] for c in new]
+    for a, b in zip(old, new, strict=True):
+        assert a["inputs"] == b["inputs"] and a["expected"] == b["expected"], a["id"]
+        value = abs(decode(b["expected"]["out"]))
+        t1, t2 = a["tolerance"]["float64"], b["tolerance"]["float64"]
+        assert t2["rtol"] == 0 and t2["atol"] < t1["atol"] + t1["rtol"] * value, a["id"]  # tighter
+
+
+def test_fpo_ref_passes_v1_problem_11():
+    """The one case file of v1 that v2 changed: fpo-ref still passes it (a port pinned to v1 too)."""
+    (res,) = run_cases(load_adapter("fpo_ref"), load_vectors("v1"), ["problem_11_value"])
+    assert res.status == "pass" and len(res.cases) == 14

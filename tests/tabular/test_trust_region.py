@@ -18,6 +18,7 @@ from fpo_ref.tabular import (
     ProgramError,
     random_mdp,
     random_policy,
+    trust_region_program,
     trust_region_step,
 )
 from tests.tabular._reference import (
@@ -339,3 +340,84 @@ def test_dense_and_sparse_storage_give_the_same_step():
         assert abs(a.objective - b.objective) <= CVX_CMP_ATOL * max(1.0, abs(a.objective))
         np.testing.assert_array_equal(a.feasible_region_k, b.feasible_region_k)
         assert a.n_fixed_zero == b.n_fixed_zero
+
+
+# ---- Problem (11) on given constants -------------------------------------------------------------
+
+#: The multipliers against a central difference of the optimum in the budget: step h = delta/20,
+#: curvature error O(h^2) and solver error 1e-8/h, both below 1% of multipliers of size >= 0.01.
+MULTIPLIER_RTOL = 1e-2
+
+
+def _program_args(data, pi_k, delta):
+    return {"f": np.where(data["inside"], 0.0, data["f"]), "adv_r": data["adv"], "adv_f": data["adv_f"],
+            "d": data["w"], "d_0": data["w0"], "pi_k": pi_k, "gamma": data["gamma"], "delta": delta}
+
+
+@pytest.mark.parametrize("seed", [6, 9])  # models where a KL budget binds for both deltas
+def test_trust_region_program_on_a_models_constants_is_the_step(seed):
+    """The data-level program on the test's own constants of pi_k equals the model-level step, and
+    its KL multipliers are the derivatives of the optimum in the budgets (central differences)."""
+    mdp, pi_k = _model(seed)
+    data = problem_11_data(mdp, pi_k)
+    for delta in (0.05, 0.2):
+        step = trust_region_step(mdp, pi_k, delta)
+        prog = trust_region_program(**_program_args(data, pi_k, delta))
+        assert abs(prog.objective - step.objective) <= CVX_CMP_ATOL * max(1.0, abs(step.objective))
+        np.testing.assert_array_equal(prog.feasible_region_k, step.feasible_region_k)
+        h = delta / 20
+        up = trust_region_program(**_program_args(data, pi_k, delta + 2 * h)).objective
+        down = trust_region_program(**_program_args(data, pi_k, delta - 2 * h)).objective
+        # Both budgets move together with delta/2, so the difference is the sum of the multipliers.
+        slope = (up - down) / (2 * h)
+        total = prog.multiplier_inside + prog.multiplier_outside
+        assert total > 0.01 and abs(slope - total) <= MULTIPLIER_RTOL * total, (slope, total)
+
+
+def _clip_case(adv_f0):
+    """One state inside (F = 0), three actions with A = (0, 1/2, 1/4), pi_k = (1/2, 1/4, 1/4)."""
+    return {"f": [0.0], "adv_r": [[0.0, 0.5, 0.25]], "adv_f": [adv_f0], "d": [1.0], "d_0": [1.0],
+            "pi_k": [[0.5, 0.25, 0.25]], "gamma": 0.5, "delta": 1.0}
+
+
+def test_trust_region_program_clips_negative_arguments_of_the_positive_part():
+    """Arguments (0, 1/4, 0) and (-1/4, 1/4, 0): u1 is fixed at 0 in both (the negative argument of
+    u0 counts as 0 and does not pay for u1), so both give the same step; the optimum is the tilt
+    between u0 and u2, checked against a 1-D bisection on KL((1 - t) u0 + t u2 || pi_k) = 1/2."""
+    a = trust_region_program(**_clip_case([0.0, 0.125, 0.0]))
+    b = trust_region_program(**_clip_case([-0.125, 0.125, 0.0]))
+    assert a.policy[0, 1] == b.policy[0, 1] == 0.0 and a.n_fixed_zero == b.n_fixed_zero == 1
+    assert a.positive_part == b.positive_part == 0.0
+    assert abs(a.objective - b.objective) <= CVX_CMP_ATOL
+
+    def kl(t):  # p = (1 - t, 0, t) against pi_k = (1/2, 1/4, 1/4); p(u2) = t maximises t/4
+        return (1 - t) * np.log((1 - t) / 0.5) + (t * np.log(t / 0.25) if t > 0 else 0.0)
+
+    lo, hi = 1 / 3, 1.0  # KL is log(4/3) < 1/2 at t = 1/3 (pi_k on u0, u2) and grows to log 4 at 1
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if kl(mid) <= 0.5 else (lo, mid)
+    assert abs(a.objective - lo / 4) <= CVX_CMP_ATOL
+
+
+def test_trust_region_program_infeasible_programs_raise_program_error():
+    with pytest.raises(ProgramError, match="fixes every action of pi_k at 0 at state 0"):
+        trust_region_program(**{**_clip_case([0.125, 0.125, 0.125])})
+    with pytest.raises(ProgramError, match=r"^Problem \(11\): solver CLARABEL returned status 'infeasible'"):
+        trust_region_program(**{**_clip_case([0.0, 0.125, 0.0]), "delta": 0.1})  # KL >= log(4/3) > 0.05
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"f": [0.0, 0.0]}, r"^f must have shape \(1,\)"),
+    ({"adv_f": [0.0, 0.0, 0.0]}, r"^adv_f must have shape \(1, 3\)"),
+    ({"d": [-1.0]}, "^d must be nonnegative"),
+    ({"d": [0.0]}, "^d_0 must be nonnegative and 0 wherever d is 0"),
+    ({"pi_k": [[0.5, 0.5, 0.5]]}, "^pi_k must have nonnegative rows that sum to 1"),
+    ({"pi_k": [0.5, 0.5]}, "^pi_k must be a 2-D array"),
+    ({"gamma": 1.0}, r"^gamma must lie in \(0, 1\)"),
+    ({"delta": 0.0}, "^delta must be a positive finite number"),
+    ({"adv_r": [[np.nan, 0.0, 0.0]]}, "^adv_r contains NaN"),
+])
+def test_trust_region_program_rejects_malformed_constants(change, message):
+    with pytest.raises(ValueError, match=message):
+        trust_region_program(**{**_clip_case([0.0, 0.125, 0.0]), **change})
