@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # A scratch venv (default ./sg-venv) with the released safety-gymnasium 1.0.0 and omnisafe 0.5.0, for
 # side-by-side checks outside the package (never a dependency of fpo-ref): the Safety-Gymnasium
-# fidelity fixtures (tests/fixtures/sg_fidelity/record_*.py) and the OmniSafe comparison
+# fidelity fixtures (the recording scripts in tests/fixtures/sg_fidelity/) and the OmniSafe comparison
 # (results/baselines_vs_omnisafe/). Both wheels are installed without their dependencies, then the
 # versions they were released against (MuJoCo 2.3.3, Gymnasium 0.28.1, NumPy 1.23.5), and the
 # dataclass defaults of safety-gymnasium's asset files are patched so that it imports on Python 3.11
