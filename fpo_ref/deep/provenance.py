@@ -9,14 +9,17 @@ run may resume on another machine.
 A record: ``event`` (``"start"`` or ``"resume"``), ``epoch`` (the first epoch this process trains),
 ``time`` (UTC, ISO 8601), ``commit`` (the fpo-ref checkout's ``HEAD``, ``None`` outside a git
 checkout) and ``dirty`` (uncommitted changes to tracked files), ``python``, ``torch``, ``numpy``,
-``mujoco``, ``gymnasium`` versions, ``cpu`` (the model name), ``machine`` (the architecture),
-``host`` and ``torch_threads``.
+``mujoco``, ``gymnasium`` versions, ``cpu`` (the model name), ``cpu_capability`` (the instruction
+set torch's vectorised kernels use, e.g. ``AVX2``), ``kernel_env`` (the variables that override torch's
+and MKL's choice of kernels, ``ATEN_CPU_CAPABILITY`` and ``MKL_CBWR``, where set;
+``benchmarks/cpu_determinism.py``), ``machine`` (the architecture), ``host`` and ``torch_threads``.
 """
 
 from __future__ import annotations
 
 import datetime
 import json
+import os
 import platform
 import subprocess
 from importlib import metadata
@@ -27,6 +30,8 @@ __all__ = ["PROVENANCE_NAME", "append_provenance", "cpu_model", "provenance_reco
 
 PROVENANCE_NAME = "provenance.json"
 _PACKAGES = ("torch", "numpy", "mujoco", "gymnasium")
+#: Environment variables that choose torch's and MKL's CPU kernels, and so the floats.
+KERNEL_ENV = ("ATEN_CPU_CAPABILITY", "MKL_CBWR")
 
 
 def cpu_model() -> str:
@@ -48,6 +53,15 @@ def _git(root: Path, *args: str) -> str | None:
     return proc.stdout.strip() if proc.returncode == 0 else None
 
 
+def _cpu_capability() -> str | None:
+    """The instruction set of torch's vectorised CPU kernels (``None`` without torch)."""
+    try:
+        import torch
+    except ImportError:
+        return None
+    return str(torch.backends.cpu.get_cpu_capability())
+
+
 def provenance_record(event: str, epoch: int, torch_threads: int) -> dict[str, Any]:
     """The record of this process: code, packages, machine (see the module docstring)."""
     if event not in ("start", "resume", "evaluate"):
@@ -65,6 +79,8 @@ def provenance_record(event: str, epoch: int, torch_threads: int) -> dict[str, A
             "time": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "commit": commit, "dirty": None if status is None else bool(status),
             "python": platform.python_version(), **versions, "cpu": cpu_model(),
+            "cpu_capability": _cpu_capability(),
+            "kernel_env": {k: os.environ[k] for k in KERNEL_ENV if k in os.environ},
             "machine": platform.machine(), "host": platform.node(), "torch_threads": int(torch_threads)}
 
 

@@ -63,3 +63,18 @@ def test_run_files_take_the_umask_not_mkstemps_private_mode(tmp_path):
         os.umask(old)
     for name in ("config.json", "progress.csv", "checkpoint.pt", provenance.PROVENANCE_NAME):
         assert stat.S_IMODE((run / name).stat().st_mode) == 0o644, name
+
+
+def test_the_record_names_the_kernel_choice(monkeypatch):
+    """The CPU capability torch runs with, and the variables that override it (where set)."""
+    import torch
+
+    from fpo_ref.deep.provenance import provenance_record
+
+    monkeypatch.delenv("ATEN_CPU_CAPABILITY", raising=False)
+    monkeypatch.delenv("MKL_CBWR", raising=False)
+    plain = provenance_record("start", 0, 1)
+    assert plain["kernel_env"] == {}
+    assert plain["cpu_capability"] == str(torch.backends.cpu.get_cpu_capability())
+    monkeypatch.setenv("MKL_CBWR", "AVX2")
+    assert provenance_record("resume", 3, 1)["kernel_env"] == {"MKL_CBWR": "AVX2"}
