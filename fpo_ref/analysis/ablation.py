@@ -409,7 +409,7 @@ def ablation_csv(ab: Ablation) -> str:
                     len(r.unscored_seeds), join(map(str, r.unscored_seeds)), *nums,
                     join(repr(s[1]) for s in r.seed_scores), join(repr(s[2]) for s in r.seed_scores),
                     join("never" if e is None else str(e) for e in r.stays_under),
-                    r.seed1 if r.env == POINT_CIRCLE else ""])
+                    _seed1_text(r).replace(DASH, "") if r.env == POINT_CIRCLE else ""])
     return buf.getvalue()
 
 
