@@ -214,6 +214,8 @@ class Ablation:
     other_labels: dict = field(compare=False)
     """``label -> number of run folders`` that are not ``fpo-<arm>`` with a known base."""
     sources: tuple[Path, ...]
+    unrun_other: tuple[str, ...] = ()
+    """Arms the queue runs on other tasks that have no run folder yet."""
 
 
 def _arm_of(label: str) -> str | None:
@@ -295,8 +297,10 @@ def load_ablation(sources: Sequence[Path], queue: Sequence[str] = (), queue_othe
             ret=summarise_seeds(s[2] for s in scores) if scores else None,
             seed1=seed1_due(arm, scores0[(env, arm)], scores0.get((env, base_arm)))))
         row_runs[(env, arm)] = used
+    have = {a for e, a in groups if e != POINT_CIRCLE}
     return Ablation(rows=tuple(rows), runs=row_runs, other_labels=dict(sorted(other.items())),
-                    sources=tuple(Path(s) for s in sources))
+                    sources=tuple(Path(s) for s in sources),
+                    unrun_other=tuple(a for a in queue_other if a not in have))
 
 
 # ---- ablation.md, ablation.csv ------------------------------------------------------------------
@@ -371,6 +375,9 @@ def ablation_markdown(ab: Ablation, command: str) -> str:
         lines += [f"| `{r.arm}` | {r.base} | {_changes_text(r)} | {_seeds_text(r)} | {_ours(r.cost)} | "
                   f"{_ours(r.ret)} |" for r in ab.rows if r.env == env]
         lines.append("")
+    if ab.unrun_other:
+        lines += ["Arms of the queue on other tasks without a run folder yet: "
+                  + ", ".join(f"`{a}`" for a in ab.unrun_other) + ".", ""]
     if not any(r.seeds for r in ab.rows):
         lines += ["No complete run yet: every number is `—`.", ""]
     left = [(r, "incomplete", s) for r in ab.rows for s in r.incomplete_seeds]
