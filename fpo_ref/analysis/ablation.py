@@ -57,8 +57,9 @@ SAFE_COST = 30.0
 UNSAFE_COST = 100.0
 #: ``config.json`` fields that say where and how a run was written, not what it trained.
 IGNORED_FIELDS = frozenset({"run.run_dir", "run.seed", "run.progress", "run.vector_env"})
-#: The base of each arm's name prefix, and the arm whose run is that base (results/.../queue.sh:
-#: ``r*`` from RELEASE, ``p*`` and the Hopper arms ``h-*`` from PAPER).
+#: The base of each arm's name prefix, and the arm whose run is that base
+#: (results/ablation_pointcircle1_6M/queue.sh: ``r*`` from RELEASE, ``p*`` and the Hopper arms
+#: ``h-*`` from PAPER).
 BASES = {"r": "release", "p": "paper", "h": "paper"}
 BASE_ARM = {"release": "r0", "paper": "p0"}
 #: A run folder's label for arm ``<arm>``: ``fpo-<arm>`` (fpo_ref.deep.sweep's ``--tag``).
