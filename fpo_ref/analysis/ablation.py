@@ -230,8 +230,9 @@ def load_ablation(sources: Sequence[Path], queue: Sequence[str] = (), queue_othe
                   ) -> Ablation:
     """Every ablation run under ``sources``, one row per (task, arm); ``queue`` (PointCircle1) and
     ``queue_other`` (other tasks) give the arms' order and list the arms without runs."""
+    from fpo_ref.analysis.table2 import score_runs
     from fpo_ref.deep.checkpoint import read_config_json
-    from fpo_ref.deep.report import ReportError, final_score, load_runs
+    from fpo_ref.deep.report import ReportError, load_runs
 
     if not sources:
         raise ValueError("sources must name at least one data folder")
@@ -270,18 +271,8 @@ def load_ablation(sources: Sequence[Path], queue: Sequence[str] = (), queue_othe
     for env in envs:
         listed = queue if env == POINT_CIRCLE else queue_other
         for arm in arm_order([a for e, a in groups if e == env], listed):
-            runs = sorted(groups.get((env, arm), []), key=lambda r: r.seed)
-            used, scores, incomplete, unscored = [], [], [], []
-            for run in runs:
-                if not run.complete:
-                    incomplete.append(run.seed)
-                    continue
-                cost, ret, _ = final_score(run.ep_cost, run.ep_return, run.episodes)
-                if not math.isfinite(cost):
-                    unscored.append(run.seed)
-                    continue
-                used.append(run)
-                scores.append((run.seed, cost, ret))
+            used, scored, incomplete, unscored = score_runs(groups.get((env, arm), []))
+            scores = [(seed, cost, ret) for seed, cost, ret, _ in scored]
             scores0[(env, arm)] = next((s[1] for s in scores if s[0] == 0), None)
             prepared.append((env, arm, used, scores, incomplete, unscored))
     for env, arm, used, scores, incomplete, unscored in prepared:

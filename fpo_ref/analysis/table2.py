@@ -53,7 +53,7 @@ if TYPE_CHECKING:
     from fpo_ref.deep.data import PaperCell
 
 __all__ = ["COLUMNS", "Table2", "Table2Cell", "column_of", "curves_figure", "is_complete_release",
-           "load_table2", "plot_curves", "table_csv", "table_markdown", "write_table2"]
+           "load_table2", "plot_curves", "score_runs", "table_csv", "table_markdown", "write_table2"]
 
 #: The Table 2 columns, in the table's order, and what each is.
 COLUMNS: dict[str, str] = {
@@ -159,11 +159,31 @@ def _verdict_word(v: CellVerdict) -> str:
     return f"{word} (provisional)" if v.provisional else word
 
 
+def score_runs(runs: Sequence) -> tuple[list, list[tuple[int, float, float, int]], list[int], list[int]]:
+    """``runs`` (report ``Run`` objects) sorted by seed into those used, their ``(seed, cost, return,
+    k)`` last-10% scores (:func:`fpo_ref.deep.report.final_score`), and the seeds left out: incomplete
+    runs, and complete ones without a finished episode in their last ``k`` epochs (unscored)."""
+    from fpo_ref.deep.report import final_score
+
+    used, scores, incomplete, unscored = [], [], [], []
+    for run in sorted(runs, key=lambda r: r.seed):
+        if not run.complete:
+            incomplete.append(run.seed)
+            continue
+        cost, ret, k = final_score(run.ep_cost, run.ep_return, run.episodes)
+        if not math.isfinite(cost):
+            unscored.append(run.seed)
+            continue
+        used.append(run)
+        scores.append((run.seed, cost, ret, k))
+    return used, scores, incomplete, unscored
+
+
 def load_table2(sources: Sequence[Path]) -> Table2:
     """Every run under ``sources``, sorted into Table 2's cells and judged."""
     from fpo_ref.deep.checkpoint import read_config_json
     from fpo_ref.deep.data import PAPER_ENV_IDS, paper_value
-    from fpo_ref.deep.report import ReportError, final_score, load_runs
+    from fpo_ref.deep.report import ReportError, load_runs
 
     if not sources:
         raise ValueError("sources must name at least one data folder")
@@ -192,18 +212,7 @@ def load_table2(sources: Sequence[Path]) -> Table2:
     lag_summary: dict[str, tuple[SeedSummary, SeedSummary]] = {}
     prepared = {}
     for (env, column), runs in groups.items():
-        runs = sorted(runs, key=lambda r: r.seed)
-        used, scores, incomplete, unscored = [], [], [], []
-        for run in runs:
-            if not run.complete:
-                incomplete.append(run.seed)
-                continue
-            cost, ret, k = final_score(run.ep_cost, run.ep_return, run.episodes)
-            if not math.isfinite(cost):
-                unscored.append(run.seed)
-                continue
-            used.append(run)
-            scores.append((run.seed, cost, ret, k))
+        used, scores, incomplete, unscored = score_runs(runs)
         steps = {total_steps[r.path] for r in used}
         if len(steps) > 1:
             raise ReportError(f"{env} / {column} mixes runs of total_steps {sorted(steps)}")
