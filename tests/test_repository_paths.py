@@ -10,6 +10,7 @@ repository's top-level folders (``docs/``, ``results/``, ``tools/``, ...); patte
 
 from __future__ import annotations
 
+import functools
 import re
 import subprocess
 from pathlib import Path
@@ -25,6 +26,10 @@ CREATED_BY_COMMANDS = {
     "results/grid_500k/runs": "the sweep of results/grid_500k/README.md",
     "results/ablation_pointcircle1_6M/data": "results/full_budget/carry.sh save (complete runs)",
     "results/ablation_pointcircle1_6M/resume": "results/full_budget/carry.sh save (unfinished runs)",
+    # carry.sh's own stores: a clean clone has none once every run carried there is complete
+    "results/full_budget/resume": "results/full_budget/carry.sh save (unfinished runs)",
+    "results/table2/resume": "results/full_budget/carry.sh save (unfinished runs)",
+    "results/table2/data": "results/full_budget/carry.sh save (complete runs)",
 }
 TEXT = re.compile(r"(\.(md|py|sh|toml|cfg|yml|yaml)|Makefile)$")
 SKIPPED = re.compile(r"(^|/)(resume|data)/|\.log(\.|$)")
@@ -37,12 +42,24 @@ def _tracked_text() -> list[Path]:
     return [ROOT / f for f in out.stdout.split() if TEXT.search(f) and not SKIPPED.search(f)]
 
 
+@functools.cache
+def _tracked_paths() -> frozenset[str]:
+    """Every tracked file and every folder above one: what a clean clone has (git keeps no empty
+    folders, so a folder that exists here only because it is empty does not count)."""
+    out = subprocess.run(["git", "-C", str(ROOT), "ls-files"], capture_output=True, text=True, check=True)
+    paths = set()
+    for f in out.stdout.split():
+        parts = f.split("/")
+        paths.update("/".join(parts[:i]) for i in range(1, len(parts) + 1))
+    return frozenset(paths)
+
+
 def _exists(path: str) -> bool:
-    if (ROOT / path).exists():
+    if path.rstrip("/") in _tracked_paths():
         return True
     # ``module.attribute`` of a Python file (``results/probe_common.fresh_epoch``)
     head, _, _ = path.rpartition(".")
-    return bool(head) and (ROOT / f"{head}.py").exists()
+    return bool(head) and f"{head}.py" in _tracked_paths()
 
 
 def test_every_named_repository_path_exists():
