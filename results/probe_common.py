@@ -21,7 +21,7 @@ from fpo_ref.deep.agent import Agent
 from fpo_ref.deep.checkpoint import load_checkpoint
 from fpo_ref.deep.config import config_from_dict, resolve
 from fpo_ref.deep.rollout import collect
-from fpo_ref.deep.train import _load_agent_state, make_vector_env
+from fpo_ref.deep.train import load_agent_state, make_vector_env
 
 FRESH_SEED0 = 1000  # reset seeds of the probe epoch: 1000, 1001, ... (no training epoch used them)
 
@@ -37,7 +37,7 @@ def trained_agent(run: Path, cfg: Any, obs_dim: int, act_dim: int) -> tuple[Agen
     as training resumes), and the checkpoint."""
     agent = Agent(obs_dim, act_dim, cfg, torch.Generator().manual_seed(0))
     ckpt = load_checkpoint(run)
-    _load_agent_state(agent, ckpt["agent"])
+    load_agent_state(agent, ckpt["agent"])
     return agent, ckpt
 
 

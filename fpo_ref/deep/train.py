@@ -48,7 +48,8 @@ from fpo_ref.deep.config import (
 from fpo_ref.deep.provenance import append_provenance, provenance_record
 from fpo_ref.deep.rollout import collect
 
-__all__ = ["CSV_FIELDS", "epoch_line", "main", "make_vector_env", "train"]
+__all__ = ["CSV_FIELDS", "agent_state", "epoch_line", "load_agent_state", "load_trained_agent", "main",
+           "make_vector_env", "train"]
 
 #: Columns of progress.csv, in order. The timing columns (``time``, ``sps``) are the only ones
 #: that differ between two runs with the same seed.
@@ -133,7 +134,10 @@ class _ProgressCSV:
             fh.flush()
 
 
-def _agent_state(agent: Agent) -> dict:
+def agent_state(agent: Agent) -> dict:
+    """Everything training needs to continue ``agent`` exactly: its networks and normaliser, every
+    optimizer, ``beta``, ``lam_out``, the multiplier and the cost window (the ``"agent"`` entry of a
+    checkpoint; :func:`load_agent_state` reads it back)."""
     return {
         "model": agent.state_dict(),
         "opt_actor": agent.opt_actor.state_dict(),
@@ -148,7 +152,8 @@ def _agent_state(agent: Agent) -> dict:
     }
 
 
-def _load_agent_state(agent: Agent, state: dict) -> None:
+def load_agent_state(agent: Agent, state: dict) -> None:
+    """Load :func:`agent_state`'s dict into ``agent`` (built with the run's resolved config)."""
     agent.load_state_dict(state["model"])
     agent.opt_actor.load_state_dict(state["opt_actor"])
     agent.opt_v.load_state_dict(state["opt_v"])
@@ -161,6 +166,30 @@ def _load_agent_state(agent: Agent, state: dict) -> None:
     if agent.lam_out is not None:
         agent.lam_out.load_state_dict(state["lam_out"])
     agent.cost_window = [float(c) for c in state.get("cost_window", [])]  # absent before the window
+
+
+_agent_state = agent_state  # the names before they were public (benchmarks/profile_epoch.py runs old trees)
+_load_agent_state = load_agent_state
+
+
+def load_trained_agent(run_dir: Path) -> tuple[Config, Agent, dict]:
+    """``(cfg, agent, checkpoint)`` of the run folder ``run_dir``: its resolved config, its agent as
+    the last checkpoint left it (as ``--resume`` would continue it) and the checkpoint itself.
+
+    ``UnreadableRunFile`` (a ``ValueError``) or ``FileNotFoundError`` naming the file when the config or
+    the checkpoint is damaged or missing, checked before anything is built.
+    """
+    from fpo_ref.deep.envs import make_env
+
+    run_dir = Path(run_dir)
+    cfg = resolve(read_config(run_dir))
+    ckpt = load_checkpoint(run_dir)
+    env = make_env(cfg.run.env)
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    env.close()
+    agent = Agent(obs_dim, act_dim, cfg, torch.Generator().manual_seed(0))
+    load_agent_state(agent, ckpt["agent"])
+    return cfg, agent, ckpt
 
 
 def train(cfg: Config, resume: bool = False, out=sys.stdout) -> Path:
@@ -182,7 +211,7 @@ def train(cfg: Config, resume: bool = False, out=sys.stdout) -> Path:
     start_epoch, env_steps, elapsed = 0, 0, 0.0
     if resume:
         ckpt = load_checkpoint(run_dir)
-        _load_agent_state(agent, ckpt["agent"])
+        load_agent_state(agent, ckpt["agent"])
         generator.set_state(ckpt["torch_generator"])
         rng.bit_generator.state = ckpt["numpy_rng"]
         start_epoch, env_steps, elapsed = ckpt["epoch"] + 1, ckpt["env_steps"], ckpt["elapsed"]
@@ -250,7 +279,7 @@ def train(cfg: Config, resume: bool = False, out=sys.stdout) -> Path:
             if (epoch + 1) % run.checkpoint_every == 0 or epoch == n_epochs - 1:
                 save_checkpoint(run_dir, {
                     "epoch": epoch, "env_steps": env_steps, "elapsed": elapsed,
-                    "agent": _agent_state(agent), "torch_generator": generator.get_state(),
+                    "agent": agent_state(agent), "torch_generator": generator.get_state(),
                     "numpy_rng": rng.bit_generator.state, "config": config_to_dict(cfg),
                 })
             if show:
