@@ -45,6 +45,9 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--seed", type=int, default=None, help="seed of --random (default: drawn and printed)")
     c.add_argument("--float32", action="store_true",
                    help="pass float32 arrays to the core functions and use the float32 tolerances")
+    c.add_argument("--pipeline", action="store_true",
+                   help="check only the whole-update functions (one FPO epoch, suite v3 on), with a table "
+                        "per output; an adapter may provide any subset of their outputs")
     c.add_argument("--only", default=None, metavar="F1,F2", help="check only these protocol functions")
     c.add_argument("--vectors", default=SUITE_VERSION, metavar="DIR|VERSION",
                    help=f"a vector directory, or a suite version that ships with fpo-ref "
@@ -92,8 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.random and args.results:
             raise AdapterError("--random needs an adapter to call; it cannot be combined with --results")
-        report = check(args.adapter, args.vectors, functions, args.float32, args.results)
-        if args.random:
+        report = check(args.adapter, args.vectors, functions, args.float32, args.results, args.pipeline)
+        if args.random and not args.pipeline:
             _random(report, args.adapter, args.random, args.seed, functions, args.float32)
     except (AdapterError, VectorsError, KeyError) as exc:
         message = exc.args[0] if exc.args else str(exc)

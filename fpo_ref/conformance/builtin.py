@@ -151,5 +151,24 @@ if hasattr(core, "released_advantage"):  # pragma: no branch
 
     FpoRefAdapter.released_advantage = _released_advantage  # type: ignore[attr-defined]
 
+def _fpo_epoch_update(self, r, c, terminated, truncated, v, v_next, f, f_next, ratio, gamma, gamma_c, lam,
+                      lam_c, eps, beta, beta_lr, clip):
+    return core.fpo_epoch_update(r, c, terminated, truncated, v, v_next, f, f_next, ratio, gamma=gamma,
+                                 gamma_c=gamma_c, lam=lam, lam_c=lam_c, eps=eps, beta=beta, beta_lr=beta_lr,
+                                 clip=clip)
+
+
+def _released_epoch_update(self, r, c, terminated, truncated, v, v_next, f, f_next, rc, rc_next, ratio, gamma,
+                           gamma_c, lam, lam_c, eps, beta, lam_out, clip):
+    return core.released_epoch_update(r, c, terminated, truncated, v, v_next, f, f_next, rc, rc_next, ratio,
+                                      gamma=gamma, gamma_c=gamma_c, lam=lam, lam_c=lam_c, eps=eps, beta=beta,
+                                      lam_out=lam_out, clip=clip)
+
+
+# The whole-update functions: the pure functions of fpo_ref.core.epoch (each returns a dataclass with
+# one field per protocol output).
+FpoRefAdapter.fpo_epoch_update = _fpo_epoch_update  # type: ignore[attr-defined]
+FpoRefAdapter.released_epoch_update = _released_epoch_update  # type: ignore[attr-defined]
+
 #: The instance that ``check fpo_ref`` uses.
 adapter = FpoRefAdapter()

@@ -1,6 +1,6 @@
 """Running an adapter against the vectors: loading, calling, comparing, reporting.
 
-``check`` loads the case files named by the manifest (``fpo_ref/conformance/vectors/v2/manifest.json``
+``check`` loads the case files named by the manifest (``fpo_ref/conformance/vectors/v3/manifest.json``
 by default: the vectors are package data, so this works from an installed wheel), verifies
 their sha256 and their schema, calls each protocol function the adapter provides on each of its
 cases, and compares the outputs with the expected values: a case passes when every compared entry
@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from fpo_ref.conformance.encoding import decode
-from fpo_ref.conformance.protocol import PROTOCOL, Function, by_name
+from fpo_ref.conformance.protocol import PIPELINE, PROTOCOL, Function, by_name
 from fpo_ref.conformance.schema import SchemaError, validate
 
 __all__ = [
@@ -37,6 +37,7 @@ __all__ = [
     "AdapterError",
     "CaseResult",
     "FunctionResult",
+    "OutputResult",
     "Report",
     "ResultsFile",
     "VectorsError",
@@ -49,10 +50,11 @@ __all__ = [
 
 #: The vectors ship inside the package (package data), one directory per suite version.
 VECTORS_ROOT = Path(__file__).resolve().parent / "vectors"
-#: The suite versions that ship, oldest first; ``v1`` is frozen (docs/conformance.md, changelog).
-SUITE_VERSIONS = ("v1", "v2")
+#: The suite versions that ship, oldest first; all but the last are frozen (docs/conformance.md,
+#: changelog).
+SUITE_VERSIONS = ("v1", "v2", "v3")
 #: The version that ``export`` writes and ``check`` uses by default.
-SUITE_VERSION = "v2"
+SUITE_VERSION = "v3"
 #: The vectors of the current suite version.
 DEFAULT_VECTORS = VECTORS_ROOT / SUITE_VERSION
 #: At most this many failing cases are printed per function (all are in ``--json``).
@@ -89,7 +91,7 @@ def _read_json(path: Path) -> Any:
 
 
 def resolve_vectors(spec: Path | str) -> Path:
-    """A vector directory: a suite version that ships (``"v1"``, ``"v2"``) unless a directory of
+    """A vector directory: a suite version that ships (``"v1"``, ``"v2"``, ``"v3"``) unless a directory of
     that name exists here, else the path itself."""
     path = Path(spec)
     if str(spec) in SUITE_VERSIONS and not path.is_dir():
@@ -100,7 +102,7 @@ def resolve_vectors(spec: Path | str) -> Path:
 def load_vectors(directory: Path | str = DEFAULT_VECTORS, verify: bool = True) -> Vectors:
     """Load the manifest and the case files it lists; with ``verify``, check sha256 and schema.
 
-    ``directory`` is a path or a shipped suite version (``"v1"``, ``"v2"``).
+    ``directory`` is a path or a shipped suite version (``"v1"``, ``"v2"``, ``"v3"``).
     """
     directory = resolve_vectors(directory)
     manifest = _read_json(directory / "manifest.json")
@@ -244,6 +246,17 @@ def provides(adapter: Any, fn: Function) -> bool:
 
 
 @dataclass
+class OutputResult:
+    """One output of one case: whether it passed, its worst errors and why it failed."""
+
+    passed: bool
+    abs_error: float = 0.0
+    rel_error: float = 0.0
+    ratio: float = 0.0
+    reason: str = ""
+
+
+@dataclass
 class CaseResult:
     id: str
     passed: bool
@@ -254,6 +267,8 @@ class CaseResult:
     rtol: float = 0.0
     reason: str = ""
     description: str = ""
+    outputs: dict[str, OutputResult] = field(default_factory=dict)  # by output name (those provided)
+    missing: list[str] = field(default_factory=list)  # outputs left out (functions with partial outputs)
 
 
 def _to_numpy(x: Any) -> np.ndarray:
@@ -354,7 +369,7 @@ def run_case(adapter: Any, fn: Function, case: dict, float32: bool = False) -> C
         if isinstance(adapter, ResultsFile):
             outputs = adapter.lookup(fn, case["id"])
         else:
-            args = decode_inputs(fn, case, float32=float32 and fn.layer == "core")
+            args = decode_inputs(fn, case, float32=float32 and fn.layer in ("core", "pipeline"))
             before = _snapshot(args)
             raw = getattr(adapter, fn.name)(**args)
             changed = [k for k, v in args.items() if isinstance(v, np.ndarray)
@@ -381,14 +396,21 @@ def run_case(adapter: Any, fn: Function, case: dict, float32: bool = False) -> C
     reasons = []
     worst = [0.0, 0.0, 0.0]
     for name, _ in fn.outputs:
-        if name not in outputs:
+        if name not in outputs or (fn.partial and outputs[name] is None):
+            if fn.partial:  # an adapter may leave some outputs of a pipeline function out
+                result.missing.append(name)
+                continue
             reasons.append(f"output {name!r} missing")
             worst = [math.inf] * 3
             continue
         ok, abs_err, rel_err, ratio, why = compare(outputs[name], case["expected"][name], tol)
+        result.outputs[name] = OutputResult(ok, abs_err, rel_err, ratio, why)
         worst = [max(worst[0], abs_err), max(worst[1], rel_err), max(worst[2], ratio)]
         if not ok:
             reasons.append(why if fn.single_output else f"{name}: {why}")
+    if fn.partial and not result.outputs:
+        reasons.append("no output provided")
+        worst = [math.inf] * 3
     result.abs_error, result.rel_error, result.ratio = worst
     result.passed = not reasons
     result.reason = "; ".join(reasons)
@@ -420,7 +442,27 @@ class FunctionResult:
     def worst(self, attr: str) -> float:
         return max((getattr(c, attr) for c in self.cases), default=0.0)
 
+    @property
+    def partial(self) -> bool:
+        return by_name(self.function).partial
+
+    def output_summary(self) -> list[dict]:
+        """Per output of a pipeline function: cases checked and passed, worst errors, failing ids."""
+        rows = []
+        for name, _ in by_name(self.function).outputs:
+            got = [(c.id, c.outputs[name]) for c in self.cases if name in c.outputs]
+            rows.append({
+                "output": name, "cases": len(got), "passed": sum(o.passed for _, o in got),
+                "provided": bool(got),
+                "worst_abs_error": _finite(max((o.abs_error for _, o in got), default=0.0)),
+                "worst_rel_error": _finite(max((o.rel_error for _, o in got), default=0.0)),
+                "worst_error_over_tolerance": _finite(max((o.ratio for _, o in got), default=0.0)),
+                "failures": [{"id": i, "reason": o.reason} for i, o in got if not o.passed],
+            })
+        return rows
+
     def as_dict(self) -> dict:
+        extra = {"outputs": self.output_summary()} if self.partial and self.provided else {}
         return {
             "function": self.function, "layer": self.layer, "source": self.source, "status": self.status,
             "cases": len(self.cases), "passed": self.n_passed,
@@ -429,6 +471,7 @@ class FunctionResult:
             "worst_error_over_tolerance": _finite(self.worst("ratio")),
             "max_atol": self.worst("atol"), "max_rtol": self.worst("rtol"),
             "failures": [{"id": c.id, "reason": c.reason, "description": c.description} for c in self.failed],
+            **extra,
         }
 
 
@@ -507,6 +550,9 @@ class Report:
                          f"{_fmt_ratio(r.worst('ratio'))}  {tol}{mark}")
         if missing:
             lines.append(f"not provided ({len(missing)}): {', '.join(missing)}")
+        for r in self.results:
+            if r.provided and r.partial:
+                lines += _output_rows(r)
         failures = [(r, c) for r in self.results for c in r.failed]
         if failures:
             lines += ["", "failed cases:"]
@@ -528,6 +574,26 @@ class Report:
         return "\n".join(lines) + "\n"
 
 
+def _output_rows(r: FunctionResult) -> list[str]:
+    """The per-output table of a pipeline function."""
+    head = (f"  {r.function} by output{'':12s} {'cases':>5s} {'passed':>6s} {'worst abs err':>13s} "
+            f"{'err/tol':>8s}")
+    lines = ["", head, "  " + "-" * (len(head) - 2)]
+    absent = []
+    for row in r.output_summary():
+        if not row["provided"]:
+            absent.append(row["output"])
+            continue
+        ratio = row["worst_error_over_tolerance"]
+        mark = "" if row["passed"] == row["cases"] else "   FAIL"
+        lines.append(f"  {row['output']:40s} {row['cases']:5d} {row['passed']:6d} "
+                     f"{_fmt(row['worst_abs_error'] if row['worst_abs_error'] is not None else math.inf)} "
+                     f"{_fmt_ratio(ratio if ratio is not None else math.inf)}{mark}")
+    if absent:
+        lines.append(f"  outputs not provided ({len(absent)}): {', '.join(absent)}")
+    return lines
+
+
 def _fmt(x: float) -> str:
     return f"{x:13.3e}" if math.isfinite(x) else f"{'inf':>13s}"
 
@@ -538,12 +604,23 @@ def _fmt_ratio(x: float) -> str:
 
 def check(adapter_spec: str | None, vectors_dir: Path | str = DEFAULT_VECTORS,
           functions: list[str] | None = None, float32: bool = False,
-          results_file: str | None = None) -> Report:
-    """Load the vectors and the adapter (AdapterError / VectorsError on failure) and run every case."""
+          results_file: str | None = None, pipeline: bool = False) -> Report:
+    """Load the vectors and the adapter (AdapterError / VectorsError on failure) and run every case.
+
+    ``pipeline`` checks only the whole-update functions (``check --pipeline``), with a table per
+    output; the vectors must have them (suite v3 on)."""
     vectors = load_vectors(vectors_dir)
     if functions:
         for name in functions:
             by_name(name)
+    if pipeline:
+        names = [fn.name for fn in PIPELINE if fn.name in vectors.files]
+        if not names:
+            raise VectorsError(f"{vectors.directory} has no whole-update cases (they start with suite v3)")
+        functions = [n for n in names if not functions or n in functions]
+        if not functions:
+            raise AdapterError("--only names no whole-update function "
+                               "(fpo_epoch_update, released_epoch_update)")
     if results_file is not None:
         adapter: Any = ResultsFile(results_file)
         label = adapter.name

@@ -1,6 +1,6 @@
 """The JSON encoding of the vectors: value objects, and a deterministic writer.
 
-A *value* is one JSON object (the ``value`` definition of ``vectors/v2/schema.json``)::
+A *value* is one JSON object (the ``value`` definition of ``vectors/v3/schema.json``)::
 
     {"dtype": "float64", "shape": [2, 3], "data": [...6 numbers, row-major...],
      "exact": ["1/2", "-3/7", null, ...], "mask": [true, false, ...]}

@@ -1,7 +1,7 @@
 """Writing the vectors: one case file per protocol function, the schema and the manifest.
 
-``python -m fpo_ref.conformance export [DIR]`` (default ``fpo_ref/conformance/vectors/v2``, the
-current suite version; ``v1`` is frozen and no longer generated) rebuilds every file
+``python -m fpo_ref.conformance export [DIR]`` (default ``fpo_ref/conformance/vectors/v3``, the
+current suite version; ``v1`` and ``v2`` are frozen and no longer generated) rebuilds every file
 from the exact computations; the output depends only on the code (fixed seeds, sorted keys,
 round-trip floats, Decimal for irrational values), so a regenerated tree equals the committed one
 byte for byte unless the suite or fpo-ref's conventions changed. The manifest records the
@@ -17,6 +17,7 @@ from pathlib import Path
 
 from fpo_ref import __version__
 from fpo_ref.conformance.cases_core import CORE_BUILDERS
+from fpo_ref.conformance.cases_pipeline import PIPELINE_BUILDERS
 from fpo_ref.conformance.cases_tabular import TABULAR_BUILDERS
 from fpo_ref.conformance.checker import SUITE_VERSION, VECTORS_ROOT
 from fpo_ref.conformance.encoding import dumps
@@ -27,13 +28,14 @@ __all__ = ["GROUPS", "SCHEMA_VERSION", "SUITE_VERSION", "build_files", "export"]
 
 SCHEMA_VERSION = "1"
 #: The protocol functions that have case files, in protocol order.
-GROUPS = tuple(fn.name for fn in PROTOCOL if fn.name in CORE_BUILDERS or fn.name in TABULAR_BUILDERS)
+BUILDERS = {**CORE_BUILDERS, **TABULAR_BUILDERS, **PIPELINE_BUILDERS}
+GROUPS = tuple(fn.name for fn in PROTOCOL if fn.name in BUILDERS)
 _REPO = Path(__file__).resolve().parents[2]
 
 
 def _case_file(name: str) -> dict:
     fn = next(f for f in PROTOCOL if f.name == name)
-    builder = CORE_BUILDERS.get(name) or TABULAR_BUILDERS[name]
+    builder = BUILDERS[name]
     cases = builder()
     ids = [c["id"] for c in cases]
     if len(set(ids)) != len(ids):

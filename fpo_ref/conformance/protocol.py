@@ -19,13 +19,20 @@ Tabular functions receive the model as plain arrays: ``P[x, u, x']`` (dense ``(S
 simplex; ``problem_11_data_value`` receives Problem (11)'s constants instead of a model.
 Distributions are row vectors and include the ``(1 - gamma)`` factor (see
 ``docs/conformance.md`` for every convention).
+
+Whole-update functions (:data:`PIPELINE`, layer ``"pipeline"``) take one epoch's rollout arrays
+``(T, n_envs)`` (``r``, ``c``, ``terminated``, ``truncated``), the critics' outputs at ``x_t`` and
+``x_{t+1}`` and the importance ratios of the updated actor, and return a mapping (or an object with
+attributes) of everything the epoch computes, by output name. An adapter may leave outputs out
+(a code base that exposes only part of them); the checker compares those it returns and names
+the others.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["CORE", "PROTOCOL", "TABULAR", "Function", "by_name"]
+__all__ = ["CORE", "PIPELINE", "PROTOCOL", "TABULAR", "Function", "by_name"]
 
 _MDP = (("P", "array"), ("r", "array"), ("c", "indicator"), ("d_init", "array"), ("gamma", "scalar"))
 
@@ -35,11 +42,14 @@ class Function:
     """One protocol function: its name, layer, keyword arguments and outputs."""
 
     name: str
-    layer: str  # "core" or "tabular"
+    layer: str  # "core", "tabular" or "pipeline"
     params: tuple[tuple[str, str], ...]  # (argument name, kind)
     outputs: tuple[tuple[str, str], ...]  # (output name, kind: array | scalar | bool)
     paper: str
     returns: str
+    #: Whether an adapter may leave outputs out (the pipeline functions: a code base that exposes
+    #: only part of an epoch's quantities is checked on those; the report names the others).
+    partial: bool = False
 
     @property
     def param_names(self) -> tuple[str, ...]:
@@ -151,7 +161,47 @@ TABULAR: tuple[Function, ...] = (
          "X_init only (region), X_init & M (V) and X_init \\ M (F)", with_policy="pi_0"),
 )
 
-PROTOCOL: tuple[Function, ...] = CORE + TABULAR
+_ROLLOUT = ("r:array c:indicator terminated:indicator truncated:indicator v:array v_next:array f:array "
+            "f_next:array")
+_EPOCH_SCALARS = "gamma:scalar gamma_c:scalar lam:scalar lam_c:scalar eps:scalar beta:scalar"
+
+
+def _pipeline(name: str, params: str, outputs: str, paper: str, returns: str) -> Function:
+    kinds = tuple(tuple(p.split(":")) for p in params.split())
+    outs = tuple(tuple(o.split(":")) for o in outputs.split())
+    return Function(name, "pipeline", kinds, outs, paper, returns, partial=True)  # type: ignore[arg-type]
+
+
+#: Whole-update functions: one FPO epoch from its rollout arrays ``(T, n_envs)`` and critic outputs.
+PIPELINE: tuple[Function, ...] = (
+    _pipeline("fpo_epoch_update", f"{_ROLLOUT} ratio:array {_EPOCH_SCALARS} beta_lr:scalar clip:scalar",
+              "adv_r:array adv_f:array target_v:array target_f:array feasible:bool weight:array "
+              "adv_r_std:array adv_f_std:array adv_mixed:array beta_increment:scalar beta_next:scalar "
+              "loss_v:scalar loss_f:scalar loss_pi:scalar",
+              "Algorithm 1: Eq. (15), the targets of (16), (17), Sec. 4.4 (region, alpha, A-bar), Eq. (14), "
+              "the losses (16)-(18) at the old parameters",
+              "one epoch of the paper's FPO: GAE (gamma, lam) and CDF GAE (gamma_c, lam_c), targets V + A "
+              "and clip(F + A_F, 0, 1), region F <= eps, alpha, A and A_F standardised over the epoch "
+              "((x - mean)/(std + 1e-8), population std), A-bar = alpha A_std - (1 - alpha) A_F_std, "
+              "beta + beta_lr mean(1[F <= eps] ratio (F + A_F/(1 - gamma_c) - eps)_+) with raw A_F, and the "
+              "losses with V_pred = V, F_pred = F, ratio 1"),
+    _pipeline("released_epoch_update",
+              f"{_ROLLOUT} rc:array rc_next:array ratio:array {_EPOCH_SCALARS} lam_out:scalar clip:scalar",
+              "adv_r:array adv_f:array adv_rc:array f_stored:array rc_stored:array target_v:array "
+              "target_f:array target_rc:array violating:bool feasible:bool weight:array adv_r_std:array "
+              "adv_f_std:array adv_rc_std:array adv_mixed_raw:array adv_mixed:array beta_objective:scalar "
+              "lam_out_objective:scalar loss_v:scalar loss_f:scalar loss_rc:scalar loss_pi:scalar",
+              "the authors' released FPO code: its rollout's stored values, buffer, mixed advantage and "
+              "multiplier objectives (docs/released_code.md)",
+              "one epoch of the released FPO from raw linear critics F_phi, R_psi: stored values (F = 1 at "
+              "c = 1, clip(F_phi, 0, gamma_c) elsewhere; R = 1 at c = 0, clip(R_psi, 0, gamma_c) elsewhere; "
+              "bootstraps 0 / 1 after termination, clip(critic(x_{t+1}), 0, 1) at a time-out or the epoch's "
+              "end), A_F and A_R (the CDF of 1 - c), unclipped targets, F-hat = target_f, feasible = c = 0 "
+              "and F-hat < eps, the released_advantage of the standardised A, A_F, A_R, standardised again, "
+              "J_beta and J_lam of the post-update ratios, and the losses at the old parameters"),
+)
+
+PROTOCOL: tuple[Function, ...] = CORE + TABULAR + PIPELINE
 
 _BY_NAME = {f.name: f for f in PROTOCOL}
 

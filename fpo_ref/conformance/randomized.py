@@ -345,7 +345,7 @@ def random_cases(fn: Function, n: int, seed: int) -> tuple[list[dict], int]:
     rejected."""
     from fpo_ref.conformance.builtin import adapter as reference
 
-    if not hasattr(reference, fn.name):
+    if not hasattr(reference, fn.name) or fn.layer == "pipeline":  # the whole update has fixed cases only
         return [], 0
     if fn.layer == "core":
         strategy = _core_strategies()[fn.name]()

@@ -1,4 +1,4 @@
-"""The JSON Schema of the vector files (``vectors/v2/schema.json``) and a small validator.
+"""The JSON Schema of the vector files (``vectors/v3/schema.json``) and a small validator.
 
 The schema (draft 2020-12) describes both kinds of file: a case file (``"kind": "cases"``, one per
 protocol function) and the manifest (``"kind": "manifest"``). :func:`validate` implements the part
@@ -17,7 +17,7 @@ from typing import Any
 
 __all__ = ["SCHEMA", "SchemaError", "validate"]
 
-SCHEMA_ID = "https://fpo-ref.invalid/conformance/v2/schema.json"
+SCHEMA_ID = "https://fpo-ref.invalid/conformance/v3/schema.json"
 
 _NUMBER_OR_BOOL = {"type": ["number", "boolean"]}
 _RATIONAL = {"type": ["string", "null"], "pattern": r"^-?[0-9]+(/[0-9]+)?$"}
@@ -31,7 +31,7 @@ _TOL = {
 SCHEMA: dict[str, Any] = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
     "$id": SCHEMA_ID,
-    "title": "fpo-ref conformance vectors, version 2",
+    "title": "fpo-ref conformance vectors, version 3",
     "description": "A case file (kind 'cases') or the manifest (kind 'manifest'); docs/conformance.md.",
     "oneOf": [{"$ref": "#/$defs/case_file"}, {"$ref": "#/$defs/manifest"}],
     "$defs": {
@@ -78,7 +78,7 @@ SCHEMA: dict[str, Any] = {
                 "kind": {"const": "cases"},
                 "schema_version": {"const": "1"},
                 "function": {"type": "string", "pattern": "^[a-z0-9_]+$"},
-                "layer": {"enum": ["core", "tabular"]},
+                "layer": {"enum": ["core", "tabular", "pipeline"]},
                 "signature": {
                     "type": "array",
                     "items": {
@@ -108,7 +108,7 @@ SCHEMA: dict[str, Any] = {
             "properties": {
                 "kind": {"const": "manifest"},
                 "schema_version": {"const": "1"},
-                "suite_version": {"const": "v2"},
+                "suite_version": {"const": "v3"},
                 "fpo_ref_version": {"type": "string"},
                 "fpo_ref_commit": {"type": "string"},
                 "source_modified_since_commit": {"type": "boolean"},

@@ -41,6 +41,11 @@ Paper objects
 ``region_mixed_advantage``     ``Ā`` with the released code's departures as switches
 ``released_advantage``         the released code's mixed advantage (not in the paper)
 ``released_multiplier_terms``  the released code's objectives of ``β`` and ``λ_out``
+``released_stored_values``     the released code's stored critic values and bootstraps
+``standardize``                the epoch standardisation of advantages (OmniSafe's)
+``fpo_epoch_update``           one epoch of FPO (Algorithm 1): advantages, targets, region,
+                               ``Ā``, the β step and the losses at the old parameters
+``released_epoch_update``      the same for the released code
 =============================  =====================================================
 
 ``gae_reference`` and ``cdf_gae_reference`` are slow float64 loops over the closed-form sums, for
@@ -48,6 +53,14 @@ tests and checks.
 """
 
 from fpo_ref.core.advantages import cdf_gae, cdf_gae_reference, gae, gae_reference
+from fpo_ref.core.epoch import (
+    EpochUpdate,
+    ReleasedEpochUpdate,
+    fpo_epoch_update,
+    released_epoch_update,
+    released_stored_values,
+    standardize,
+)
 from fpo_ref.core.lagrangian import lagrangian_advantage
 from fpo_ref.core.losses import clipped_policy_loss, feasibility_loss, feasibility_target, value_loss
 from fpo_ref.core.region import beta_increment, beta_step, region_weight, region_wise_advantage
@@ -55,6 +68,8 @@ from fpo_ref.core.released import region_mixed_advantage, released_advantage, re
 from fpo_ref.core.targets import cdf_target, cdf_td_error
 
 __all__ = [
+    "EpochUpdate",
+    "ReleasedEpochUpdate",
     "beta_increment",
     "beta_step",
     "cdf_gae",
@@ -64,6 +79,7 @@ __all__ = [
     "clipped_policy_loss",
     "feasibility_loss",
     "feasibility_target",
+    "fpo_epoch_update",
     "gae",
     "gae_reference",
     "lagrangian_advantage",
@@ -71,6 +87,9 @@ __all__ = [
     "region_weight",
     "region_wise_advantage",
     "released_advantage",
+    "released_epoch_update",
     "released_multiplier_terms",
+    "released_stored_values",
+    "standardize",
     "value_loss",
 ]
