@@ -102,12 +102,12 @@ def test_cli_exit_codes_and_table(capsys):
     assert main(["check", "conformance.adapters.conventions:printed_sign"]) == 1
     out = capsys.readouterr().out
     assert "region_wise_advantage/printed-sign:" in out and "result: FAIL" in out
-    assert re.search(r"^not provided \(31\): cdf_target, cdf_td_error, gae, ", out, re.M)
-    assert "1 functions checked, 1 with failures, 31 not provided" in out
+    assert re.search(r"^not provided \(33\): cdf_target, cdf_td_error, gae, ", out, re.M)
+    assert "1 functions checked, 1 with failures, 33 not provided" in out
 
 
 def test_the_frozen_v1_is_checked_by_name(capsys):
-    """``--vectors v1`` checks against the frozen suite v1 that ships beside v2 (without
+    """``--vectors v1`` checks against the frozen suite v1 that ships beside v2 and v3 (without
     problem_11_data_value, with v1's Problem (11) tolerances)."""
     assert main(["check", "fpo_ref", "--vectors", "v1", "--only", "problem_11_value,gae", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
@@ -116,7 +116,7 @@ def test_the_frozen_v1_is_checked_by_name(capsys):
     assert p11["max_rtol"] == 1e-6  # v1's tolerance
     assert main(["check", "fpo_ref", "--only", "problem_11_value", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
-    assert report["suite_version"] == "v2" and report["functions"][0]["max_rtol"] == 0.0
+    assert report["suite_version"] == "v3" and report["functions"][0]["max_rtol"] == 0.0
 
 
 def test_json_report(capsys):

@@ -74,9 +74,9 @@ def test_the_installed_wheel_checks_fpo_ref_with_random_cases(wheel, tmp_path):
     assert proc.returncode == 0, proc.stderr
     where = run("-c", "import fpo_ref.conformance.checker as c; print(c.DEFAULT_VECTORS)")
     assert where.returncode == 0, where.stderr
-    assert Path(where.stdout.strip()) == target / "fpo_ref" / "conformance" / "vectors" / "v2"
+    assert Path(where.stdout.strip()) == target / "fpo_ref" / "conformance" / "vectors" / "v3"
     assert run("-c", "import proofs_check").returncode != 0
     proc = run("-m", "fpo_ref.conformance", "check", "fpo_ref", "--random", "2", "--seed", "1", "--only",
                "cdf,problem_11_value,problem_11_data_value")
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert "suite v2" in proc.stdout and "problem_11_data_value (random)" in proc.stdout
+    assert "suite v3" in proc.stdout and "problem_11_data_value (random)" in proc.stdout

@@ -1,10 +1,11 @@
 """The committed vectors: regeneration, schema, manifest, exactness of the written numbers, size,
-and the frozen suite v1 beside the current v2.
+and the frozen suites v1 and v2 beside the current v3.
 
 The regeneration test rebuilds every file from the exact computations and fails if any differs
-from ``fpo_ref/conformance/vectors/v2``, so a change to fpo-ref's conventions (or to the suite)
-cannot go unnoticed. ``v1`` is no longer generated: its files must keep their manifest hashes, and
-v2 must equal v1 except for the changes of the changelog in docs/conformance.md. The expected
+from ``fpo_ref/conformance/vectors/v3``, so a change to fpo-ref's conventions (or to the suite)
+cannot go unnoticed. ``v1`` and ``v2`` are no longer generated: their files must keep their
+manifest hashes, and each version must equal the one before except for the changes of the
+changelog in docs/conformance.md. The expected
 values themselves are checked against independent computations in ``test_exact.py`` and by
 running fpo-ref on them (``test_checker.py``).
 """
@@ -36,9 +37,13 @@ from fpo_ref.conformance.schema import SCHEMA, SchemaError, validate
 #: Each version of the vectors must stay small enough to review and to ship in the wheel (under 2 MB).
 MAX_TOTAL_BYTES = 2_000_000
 V1 = VECTORS_ROOT / "v1"
+V2 = VECTORS_ROOT / "v2"
 #: v1 -> v2 (docs/conformance.md, changelog): the files whose content changed, and the new ones.
 V2_CHANGED = {"schema.json", "tabular.problem_11_value.json"}
 V2_ADDED = {"tabular.problem_11_data_value.json"}
+#: v2 -> v3: the schema (suite version, the pipeline layer) and the whole-update functions.
+V3_CHANGED = {"schema.json"}
+V3_ADDED = {"pipeline.fpo_epoch_update.json", "pipeline.released_epoch_update.json"}
 #: Manifest fields that describe the source tree the vectors were generated from, not their content.
 VOLATILE_MANIFEST_FIELDS = ("fpo_ref_commit", "source_modified_since_commit")
 
@@ -72,7 +77,7 @@ def test_manifest_matches_a_fresh_export(regenerated):
 
 def test_manifest_lists_every_file_with_its_sha256_and_the_provenance():
     manifest = json.loads((DEFAULT_VECTORS / "manifest.json").read_text())
-    assert manifest["generated_by"] == "python -m fpo_ref.conformance export fpo_ref/conformance/vectors/v2"
+    assert manifest["generated_by"] == "python -m fpo_ref.conformance export fpo_ref/conformance/vectors/v3"
     assert manifest["suite_version"] == SUITE_VERSION == DEFAULT_VECTORS.name == SUITE_VERSIONS[-1]
     assert len(manifest["fpo_ref_commit"]) == 40 or manifest["fpo_ref_commit"] == "unknown"
     for name, meta in manifest["files"].items():
@@ -153,6 +158,7 @@ def test_most_expected_values_are_exact_rationals():
                       if v["dtype"] == "float64")}
     allowed = {i for i in inexact if i.startswith(("problem_11_value/", "problem_11_data_value/"))
                or "beta-half" in i or "table1" in i
+               or i.startswith(("fpo_epoch_update/", "released_epoch_update/"))  # a std is a square root
                or i.startswith(("released_advantage/mixed", "region_weight/table1-beta"))}
     assert inexact == allowed
     assert "problem_11_data_value/greedy" not in inexact
@@ -180,11 +186,41 @@ def test_v1_is_frozen_and_readable():
         validate(manifest)  # the current schema names v2
 
 
+def _texts(directory: Path) -> dict[str, str]:
+    return {p.name: p.read_text(encoding="utf-8") for p in directory.glob("*.json")
+            if p.name != "manifest.json"}
+
+
+def test_v2_is_frozen_and_readable():
+    """Its files keep the hashes of its manifest, validate against its own schema, and load."""
+    manifest = json.loads((V2 / "manifest.json").read_text())
+    assert manifest["suite_version"] == "v2"
+    assert {p.name for p in V2.glob("*.json")} == {*manifest["files"], "manifest.json"}
+    for name, meta in manifest["files"].items():
+        assert hashlib.sha256((V2 / name).read_bytes()).hexdigest() == meta["sha256"], name
+    vectors = load_vectors("v2")
+    assert sum(len(doc["cases"]) for doc in vectors.files.values()) == manifest["total_cases"] == 328
+    with pytest.raises(SchemaError):
+        validate(manifest)  # the current schema names v3
+
+
+def test_v3_equals_v2_except_the_changelog():
+    """Every file of v2 is in v3 byte for byte; v3 adds the whole-update functions, and its schema
+    names v3 and the pipeline layer."""
+    v2, v3 = _texts(V2), {n: t for n, t in _committed().items() if n != "manifest.json"}
+    assert set(v3) == set(v2) | V3_ADDED
+    assert {n for n in v2 if v2[n] != v3[n]} == V3_CHANGED
+    old, new = json.loads(v2["schema.json"]), json.loads(v3["schema.json"])
+    assert new["$defs"]["case_file"]["properties"]["layer"]["enum"] == ["core", "tabular", "pipeline"]
+    assert new["$defs"]["manifest"]["properties"]["suite_version"] == {"const": "v3"}
+    for key in ("value", "tolerance", "case"):
+        assert old["$defs"][key] == new["$defs"][key], key
+
+
 def test_v2_equals_v1_except_the_changelog():
     """Every file of v1 is in v2 byte for byte, except Problem (11)'s, where only the tolerances
     changed (ids, inputs and expected values equal), and the schema, which names v2."""
-    v1 = {p.name: p.read_text(encoding="utf-8") for p in V1.glob("*.json") if p.name != "manifest.json"}
-    v2 = {n: t for n, t in _committed().items() if n != "manifest.json"}
+    v1, v2 = _texts(V1), _texts(V2)
     assert set(v2) == set(v1) | V2_ADDED
     assert {n for n in v1 if v1[n] != v2[n]} == V2_CHANGED
     old, new = (json.loads(v["tabular.problem_11_value.json"])["cases"] for v in (v1, v2))
