@@ -1,0 +1,139 @@
+"""The authors' released FPO code on the whole-update cases: which outputs it matches, and why not.
+
+    FPO_RELEASE=/path/to/FPO-Algorithm python tools/release_conformance.py [--out DIR]
+
+Runs ``conformance/adapters/fpo_release.py`` (the release's rollout, buffer, ``FPO._process_data``
+and ``FPO._calculate_penalty_term``) on every case of ``released_epoch_update`` in float32 with the
+checker's float32 tolerances, then compares each failing output with the exact values that the
+release's one documented convention gives, the unbiased standard deviation of ``torch.std``
+(``exact_pipeline.released_epoch_update(..., ddof=1)``; docs/released_code.md, "Differences"
+item 5). Writes ``report.md`` and ``report.json`` to ``--out`` (default
+``results/release_conformance``). ``tools/release_conformance.sh`` builds the environment and
+runs this.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from fpo_ref.conformance import exact_pipeline  # noqa: E402
+from fpo_ref.conformance.checker import compare, load_adapter, load_vectors, run_cases  # noqa: E402
+from fpo_ref.conformance.encoding import encode, exact_of  # noqa: E402
+from fpo_ref.conformance.protocol import by_name  # noqa: E402
+from fpo_ref.conformance.tolerances import CORE_FLOAT32  # noqa: E402
+
+FUNCTION = "released_epoch_update"
+
+
+def _exact_inputs(case: dict) -> dict:
+    fn = by_name(FUNCTION)
+    out = {}
+    for name, kind in fn.params:
+        value = case["inputs"][name]
+        exact = exact_of(value)
+        if exact is None or None in exact:
+            raise ValueError(f"{case['id']}: input {name} has no exact value")
+        if kind == "scalar":
+            out[name] = exact[0]
+        else:
+            arr = np.empty(len(exact), dtype=object)
+            arr[:] = [Fraction(x) for x in exact]
+            out[name] = arr.reshape(value["shape"])
+    return out
+
+
+def _git(*args: str, cwd: str | None = None) -> str:
+    try:
+        return subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, timeout=30,
+                              check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", default=str(REPO / "results" / "release_conformance"))
+    args = p.parse_args(argv)
+    release = os.environ.get("FPO_RELEASE")
+    if not release:
+        print("error: set FPO_RELEASE to the checkout of the released code", file=sys.stderr)
+        return 2
+    vectors = load_vectors()
+    adapter = load_adapter(str(REPO / "conformance" / "adapters" / "fpo_release.py") + ":adapter")
+    (res,) = run_cases(adapter, vectors, [FUNCTION], float32=True)
+    cases = {c["id"]: c for c in vectors.files[FUNCTION]["cases"]}
+    rows, unexplained = [], []
+    for case in res.cases:
+        unbiased = exact_pipeline.released_epoch_update(**_exact_inputs(cases[case.id]), ddof=1)
+        for name, o in case.outputs.items():
+            row = {"case": case.id, "output": name, "passed": o.passed, "err_over_tol": o.ratio}
+            if not o.passed:
+                from fpo_ref.conformance.checker import decode_inputs
+
+                inputs = decode_inputs(by_name(FUNCTION), cases[case.id], True)
+                got = adapter.released_epoch_update(**inputs)[name]
+                ok, _, _, ratio, why = compare(got, encode(unbiased[name]), CORE_FLOAT32)
+                row.update(unbiased_std_passes=ok, unbiased_err_over_tol=ratio)
+                if not ok:
+                    unexplained.append((case.id, name, why))
+            rows.append(row)
+    outputs = [name for name, _ in by_name(FUNCTION).outputs]
+    provided = [n for n in outputs if any(n in c.outputs for c in res.cases)]
+    table = []
+    for name in provided:
+        mine = [r for r in rows if r["output"] == name]
+        passed = sum(r["passed"] for r in mine)
+        worst = max(r["err_over_tol"] for r in mine)
+        if passed == len(mine):
+            verdict = "pass"
+        elif all(r.get("unbiased_std_passes") for r in mine if not r["passed"]):
+            verdict = ("fails; passes the exact values of the unbiased std (err/tol <= "
+                       f"{max(r['unbiased_err_over_tol'] for r in mine if not r['passed']):.2g})")
+        else:
+            verdict = "fails (unexplained)"
+        table.append(f"| `{name}` | {passed} of {len(mine)} | {worst:.2g} | {verdict} |")
+    missing = [n for n in outputs if n not in provided]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    release_commit = _git("rev-parse", "HEAD", cwd=release)
+    lines = [
+        "# The released FPO code on the whole-update cases",
+        "",
+        f"Generated by `tools/release_conformance.sh` (`tools/release_conformance.py`) at fpo-ref "
+        f"{_git('rev-parse', '--short', 'HEAD', cwd=str(REPO))}, vectors suite "
+        f"{vectors.manifest['suite_version']}, float32 tolerances (atol = rtol = {CORE_FLOAT32['atol']:g}); "
+        "the release's checkout at "
+        f"{release_commit if release_commit != 'unknown' else 'an unversioned tree (see README.md)'}.",
+        "",
+        "| output | cases passed | worst err/tol | verdict |",
+        "|---|---|---|---|",
+        *table,
+        "",
+        f"Not provided by the release's methods (locals of `_process_data` and of the critics' and actor's "
+        f"updates): {', '.join(f'`{n}`' for n in missing)}.",
+        "",
+        ("Every failing output passes the exact values computed with the unbiased standard deviation."
+         if not unexplained else f"Unexplained failures: {unexplained}"),
+        "",
+    ]
+    (out / "report.md").write_text("\n".join(lines), encoding="utf-8")
+    (out / "report.json").write_text(json.dumps({"function": res.as_dict(), "rows": rows,
+                                                 "release_commit": release_commit}, indent=1,
+                                                allow_nan=False) + "\n", encoding="utf-8")
+    print("\n".join(lines))
+    return 0 if not unexplained else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
