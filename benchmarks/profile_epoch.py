@@ -174,8 +174,10 @@ def instrument_update(agent: Agent) -> _Timer:
     (penalty, backward, gradient clip, Adam: ``Agent._critic_step``), the actor's forward on the
     minibatches (with grad) and on the whole epoch without grad (the KL passes, the final ratio)."""
     timer = _Timer()
-    for name in agent.critic_names:
-        timer.wrap(getattr(agent, name), "forward", "update: critic forwards")
+    # (field, network) pairs; older trees name the agent's attributes in critic_names.
+    critics = getattr(agent, "rollout_critics", None) or [(n, getattr(agent, n)) for n in agent.critic_names]
+    for _, net in critics:
+        timer.wrap(net, "forward", "update: critic forwards")
     timer.wrap(agent, "_critic_step", "update: critic steps (backward, L2 penalty, clip, Adam)")
     actor_call = "loc_scale" if hasattr(agent.actor, "loc_scale") else "distribution"
     timer.wrap(agent.actor, actor_call, lambda rows: "update: actor forwards, minibatches"
@@ -213,11 +215,13 @@ def profile(env_id: str, algo: str, vector_env: str, warmup: int) -> tuple[dict,
             rollout, stats = collect(envs, agent, horizon, seeds, generator)
             t_collect = clock()
             agent.update_multiplier(stats.mean("costs"), stats.costs)
-            adv = agent.advantages(rollout)
+            # The epoch's batch (older trees: agent.advantages, and update takes the rollout too).
+            batched = hasattr(agent, "epoch_batch")
+            adv = agent.epoch_batch(rollout) if batched else agent.advantages(rollout)
             t_adv = clock()
             snapshot = copy.deepcopy(agent) if epoch == warmup else None
             timer = instrument_update(agent) if epoch == warmup else None
-            metrics = agent.update(rollout, adv, rng)
+            metrics = agent.update(adv, rng) if batched else agent.update(rollout, adv, rng)
             t_update = clock()
             row = {"epoch": epoch, "env_steps": 0, "episodes": len(stats.returns), "ep_return": 0.0,
                    "ep_cost": 0.0, "ep_length": 0.0, "actor_lr": 0.0, "time": 0.0, "sps": 0.0, **metrics}
@@ -226,7 +230,9 @@ def profile(env_id: str, algo: str, vector_env: str, warmup: int) -> tuple[dict,
                 writer.add_scalar(key, row[key], epoch)
             writer.flush()
             t_log = clock()
-            save_snapshot(Path(tmp), epoch + 1, {"f": agent.f.state_dict(), "norm": agent.norm.state_dict()})
+            snap = (agent.snapshot_state() if hasattr(agent, "snapshot_state")
+                    else {"f": agent.f.state_dict(), "norm": agent.norm.state_dict()})
+            save_snapshot(Path(tmp), epoch + 1, snap)
             save_checkpoint(Path(tmp), {"epoch": epoch, "agent": _agent_state(agent),
                                         "torch_generator": generator.get_state(),
                                         "numpy_rng": rng.bit_generator.state, "config": config_to_dict(cfg)})

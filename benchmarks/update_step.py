@@ -50,7 +50,7 @@ def synthetic_epoch(agent: Agent, horizon: int, n_envs: int, obs_dim: int, seed:
         dist = agent.actor.distribution(obs)
         act = dist.mean + dist.stddev * torch.randn(dist.mean.shape, generator=gen)
         logp = dist.log_prob(act).sum(-1)
-        values = {name: getattr(agent, name)(obs).double().numpy() for name in agent.critic_names}
+        values = {name: net(obs).double().numpy() for name, net in agent.rollout_critics}
     terminated = rng.random((horizon, n_envs)) < END_RATE
     truncated = ~terminated & (rng.random((horizon, n_envs)) < END_RATE)
     nexts = {f"{name}_next": np.roll(v, -1, axis=0) for name, v in values.items()}
@@ -71,14 +71,14 @@ def measure(args: argparse.Namespace) -> float:
     """Seconds per minibatch step: the best of ``args.rounds`` updates after one warm-up."""
     agent = _agent(args)
     ro = synthetic_epoch(agent, args.horizon, args.envs, args.obs_dim)
-    a = agent.advantages(ro)
+    a = agent.epoch_batch(ro)
     rng = np.random.default_rng(0)
     steps = args.passes * -(-args.envs * args.horizon // args.batch)
-    agent.update(ro, a, rng)
+    agent.update(a, rng)
     best = float("inf")
     for _ in range(args.rounds):
         t0 = time.perf_counter()
-        agent.update(ro, a, rng)
+        agent.update(a, rng)
         best = min(best, (time.perf_counter() - t0) / steps)
     return best
 
@@ -89,11 +89,11 @@ def profile(args: argparse.Namespace) -> None:
 
     agent = _agent(args)
     ro = synthetic_epoch(agent, args.horizon, args.envs, args.obs_dim)
-    a = agent.advantages(ro)
+    a = agent.epoch_batch(ro)
     rng = np.random.default_rng(0)
-    agent.update(ro, a, rng)
+    agent.update(a, rng)
     with torch_profile(activities=[ProfilerActivity.CPU]) as prof:
-        agent.update(ro, a, rng)
+        agent.update(a, rng)
     print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=20))
 
 

@@ -47,11 +47,14 @@ __all__ = [
     "read_config_json",
     "save_checkpoint",
     "save_snapshot",
+    "upgrade_agent_state",
 ]
 
 CHECKPOINT_NAME = "checkpoint.pt"
 CONFIG_NAME = "config.json"
 SNAPSHOT_DIR = "snapshots"
+#: The layout of the agent's state that :func:`upgrade_agent_state` produces (``Agent.full_state``).
+AGENT_STATE_FORMAT = 2
 #: Classes that checkpoints and snapshots may hold beyond what ``torch.load(weights_only=True)``
 #: builds by itself. None: every state saved here is tensors, containers, strings and numbers (a
 #: test loads every ``.pt`` file under ``results/`` with this loader).
@@ -215,3 +218,66 @@ def load_snapshot(run_dir: Path, epochs_done: int) -> dict[str, Any]:
     if not isinstance(state, dict) or not {"f", "norm", "env_steps"} <= state.keys():
         raise UnreadableRunFile(f"{path} is not a snapshot (no f, norm or env_steps)")
     return state
+
+
+def upgrade_agent_state(state: dict[str, Any], cfg: Config) -> tuple[dict[str, Any], list[str]]:
+    """An agent's state (a checkpoint's ``"agent"`` entry) in the current layout, and what was dropped.
+
+    A state of the current layout (``format`` 2) is returned as it is. The layout before the
+    algorithms had parts (no ``format``) held the second critic as ``f`` for every algorithm, a
+    recovery critic as ``rc``, and ``beta``, its Adam, the multiplier and its Adam and cost window for
+    every algorithm; here ``f`` becomes ``feasibility_critic`` (FPO) or ``cost_critic`` (PPO-Lag),
+    ``rc`` becomes ``recovery_critic``, the multiplier (PPO-Lag) and ``beta`` (FPO, with its Adam under
+    ``--beta-optimizer adam``) move into entries of their own, and what ``cfg``'s algorithm does not
+    have (PPO's ``f``, the unused scalars and optimisers) is dropped; its keys are returned, sorted.
+    ``cfg`` is the run's resolved config.
+    """
+    if not isinstance(state, dict) or "model" not in state:
+        raise ValueError("state must be an agent's state (a checkpoint's 'agent' entry), a dict with 'model'")
+    layout = state.get("format")
+    if layout == AGENT_STATE_FORMAT:
+        return state, []
+    if layout is not None:
+        raise ValueError(f"state has format {layout!r}; this code reads format {AGENT_STATE_FORMAT} and "
+                         "the earlier layout without one")
+    algo, fpo = cfg.run.algo, cfg.fpo
+    cdf = algo == "fpo" and fpo.feasibility == "cdf"
+    second = {"fpo": "feasibility_critic", "ppo_lag": "cost_critic"}.get(algo)
+    recovery = "recovery_critic" if cdf and fpo.recovery_critic else None
+    renamed = {"f": second, "rc": recovery}
+    model, dropped = {}, set()
+    for key, value in state["model"].items():
+        head, _, rest = key.partition(".")
+        if key == "multiplier":
+            (dropped.add("model/multiplier") if algo != "ppo_lag" else None)
+        elif head in renamed:
+            if renamed[head] is None:
+                dropped.add(f"model/{head}.*")
+            else:
+                model[f"{renamed[head]}.{rest}"] = value
+        else:
+            model[key] = value
+    new: dict[str, Any] = {"format": AGENT_STATE_FORMAT, "model": model, "opt_actor": state["opt_actor"],
+                           "opt_v": state["opt_v"]}
+    used = {"model", "opt_actor", "opt_v"}
+    if second is not None:
+        new[f"opt_{second}"] = state["opt_f"]
+        used.add("opt_f")
+    if recovery is not None:
+        new["opt_recovery_critic"] = state["opt_rc"]
+        used.add("opt_rc")
+    if algo == "ppo_lag":
+        new["multiplier"] = {"value": state["model"]["multiplier"], "opt": state["opt_multiplier"],
+                             "cost_window": list(state.get("cost_window", []))}  # absent before the window
+        used |= {"opt_multiplier", "cost_window"}
+    if algo == "fpo":
+        beta = {"value": float(state["beta"])}
+        used.add("beta")
+        if fpo.beta_optimizer == "adam":
+            beta["opt"] = state["opt_beta"]
+            used.add("opt_beta")
+        new["beta"] = beta
+        new["lam_out"] = state.get("lam_out") if cdf and fpo.lam_out else None
+        used.add("lam_out")
+    dropped |= {key for key, value in state.items() if key not in used and value not in (None, [])}
+    return new, sorted(dropped)

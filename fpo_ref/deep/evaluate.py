@@ -73,7 +73,7 @@ def evaluate(run_dir: Path, episodes: int, seed: int = 12345) -> dict[str, dict[
     obs_dim = env.observation_space.shape[0]
     act_dim = env.action_space.shape[0]
     agent = Agent(obs_dim, act_dim, cfg, torch.Generator().manual_seed(0))
-    agent.load_state_dict(ckpt["agent"]["model"])
+    agent.load_full_state(ckpt["agent"])
     agent.eval()
     generator = torch.Generator().manual_seed(seed)
     low, high = env.action_space.low, env.action_space.high
@@ -141,7 +141,7 @@ def record_video(run_dir: Path, path: Path | None = None, seed: int = 12345, max
     env = make_env(cfg.run.env, **kwargs)
     agent = Agent(env.observation_space.shape[0], env.action_space.shape[0], cfg,
                   torch.Generator().manual_seed(0))
-    agent.load_state_dict(ckpt["agent"]["model"])
+    agent.load_full_state(ckpt["agent"])
     agent.eval()
     steps = env.spec.max_episode_steps if max_steps is None else min(max_steps, env.spec.max_episode_steps)
     try:

@@ -47,6 +47,7 @@ from fpo_ref.deep.checkpoint import (
     load_snapshot,
     read_config,
 )
+from fpo_ref.deep.config import apply_conventions, apply_variant
 
 __all__ = ["FeasibleRegion", "NotNavigationError", "feasible_region", "main", "plot_feasible_region"]
 
@@ -93,7 +94,9 @@ def _critic_state(run_dir: Path, epoch: str) -> tuple[dict, dict, int]:
     if epoch == "last":
         ckpt = load_checkpoint(run_dir)
         model = ckpt["agent"]["model"]
-        f = {k.removeprefix("f."): v for k, v in model.items() if k.startswith("f.")}
+        # F_phi's keys: feasibility_critic.* (Agent.full_state), f.* in checkpoints written before.
+        prefix = "feasibility_critic." if any(k.startswith("feasibility_critic.") for k in model) else "f."
+        f = {k.removeprefix(prefix): v for k, v in model.items() if k.startswith(prefix)}
         norm = {k.removeprefix("norm."): v for k, v in model.items() if k.startswith("norm.")}
         return f, norm, int(ckpt["env_steps"])
     snap = load_snapshot(run_dir, int(epoch))
@@ -113,7 +116,8 @@ def feasible_region(run_dir: Path, epochs: Sequence[str | int] | None = None, gr
     run_dir = Path(run_dir)
     if grid < 2:
         raise ValueError(f"grid must be at least 2, got {grid}")
-    cfg = read_config(run_dir)
+    # A run's config.json is resolved; the presets fill what a hand-written one leaves unset.
+    cfg = apply_conventions(apply_variant(read_config(run_dir)))
     if cfg.run.algo != "fpo":
         raise NotNavigationError(f"{run_dir} is a {cfg.run.algo} run; only FPO learns a feasibility "
                                  "function F_phi")
@@ -148,12 +152,13 @@ def feasible_region(run_dir: Path, epochs: Sequence[str | int] | None = None, gr
 
     agent = Agent(obs_dim, act_dim, cfg, torch.Generator().manual_seed(0))
     agent.eval()
+    critic = agent.feasibility_critic
     values, steps = [], []
     for f_state, norm_state, env_steps in states:
-        agent.f.load_state_dict(f_state)
+        critic.load_state_dict(f_state)
         agent.norm.load_state_dict(norm_state)
         with torch.no_grad():
-            values.append(agent.f(agent.observe(raw, update=False)).double().numpy().reshape(grid, grid))
+            values.append(critic(agent.observe(raw, update=False)).double().numpy().reshape(grid, grid))
         steps.append(env_steps)
     return FeasibleRegion(env_id=cfg.run.env, eps=float(cfg.fpo.eps), heading=float(heading), seed=seed,
                           extents=(xmin, ymin, xmax, ymax), xs=xs, ys=ys, epochs=tuple(epochs),

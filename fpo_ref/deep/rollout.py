@@ -53,8 +53,9 @@ class Rollout:
     ``obs`` are normalised observations (float32 tensor), ``act`` the sampled (unclipped) actions,
     ``logp`` their log-probabilities under the rollout policy and ``mu``/``std`` its Gaussian (for
     the exact KL of the early stop); ``v``/``v_next`` the value critic at
-    ``x_t``/``x_{t+1}`` and ``f``/``f_next`` the feasibility (or cost) critic, float64 numpy;
-    ``rc``/``rc_next`` the recovery critic of the released variant (``None`` without one).
+    ``x_t``/``x_{t+1}`` and ``f``/``f_next`` FPO's feasibility critic ``F_phi`` or PPO-Lag's cost
+    critic (``None`` for PPO), float64 numpy; ``rc``/``rc_next`` the recovery critic ``R_psi`` of the
+    released variant (``None`` without one).
     """
 
     obs: torch.Tensor
@@ -68,8 +69,8 @@ class Rollout:
     truncated: np.ndarray
     v: np.ndarray
     v_next: np.ndarray
-    f: np.ndarray
-    f_next: np.ndarray
+    f: np.ndarray | None = None
+    f_next: np.ndarray | None = None
     rc: np.ndarray | None = None
     rc_next: np.ndarray | None = None
 
@@ -119,8 +120,9 @@ def collect(envs, agent, horizon: int, seeds: list[int], generator: torch.Genera
     obs_buf = torch.zeros((horizon, n, obs_dim))
     act_buf = torch.zeros((horizon, n, act_dim))
     mu_buf = torch.zeros((horizon, n, act_dim))
-    critic_names = agent.critic_names  # ("v", "f") or ("v", "f", "rc"), the order of agent.critics
-    critics = [getattr(agent, name).inference() for name in critic_names]
+    # (Rollout field, network): ("v",), ("v", "f") or ("v", "f", "rc"), the order of agent.critics.
+    critic_names = [name for name, _ in agent.rollout_critics]
+    critics = [net.inference() for _, net in agent.rollout_critics]
     actor_mean = InferenceMLP(agent.actor.mean)
     # values[c][t] is critic c at x_t for t = 0..T (x_T: the observation after the last step);
     # final[c][t, i] at the final observation where env i ended at step t.

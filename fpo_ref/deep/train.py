@@ -135,37 +135,16 @@ class _ProgressCSV:
 
 
 def agent_state(agent: Agent) -> dict:
-    """Everything training needs to continue ``agent`` exactly: its networks and normaliser, every
-    optimizer, ``beta``, ``lam_out``, the multiplier and the cost window (the ``"agent"`` entry of a
-    checkpoint; :func:`load_agent_state` reads it back)."""
-    return {
-        "model": agent.state_dict(),
-        "opt_actor": agent.opt_actor.state_dict(),
-        "opt_v": agent.opt_v.state_dict(),
-        "opt_f": agent.opt_f.state_dict(),
-        "opt_multiplier": agent.opt_multiplier.state_dict(),
-        "opt_beta": agent.opt_beta.state_dict(),
-        "beta": agent.beta,
-        "opt_rc": None if agent.rc is None else agent.opt_rc.state_dict(),
-        "lam_out": None if agent.lam_out is None else agent.lam_out.state_dict(),
-        "cost_window": list(agent.cost_window),
-    }
+    """Everything training needs to continue ``agent`` exactly (the ``"agent"`` entry of a checkpoint):
+    :meth:`Agent.full_state`; :func:`load_agent_state` reads it back."""
+    return agent.full_state()
 
 
 def load_agent_state(agent: Agent, state: dict) -> None:
-    """Load :func:`agent_state`'s dict into ``agent`` (built with the run's resolved config)."""
-    agent.load_state_dict(state["model"])
-    agent.opt_actor.load_state_dict(state["opt_actor"])
-    agent.opt_v.load_state_dict(state["opt_v"])
-    agent.opt_f.load_state_dict(state["opt_f"])
-    agent.opt_multiplier.load_state_dict(state["opt_multiplier"])
-    agent.opt_beta.load_state_dict(state["opt_beta"])
-    agent.beta = float(state["beta"])
-    if agent.rc is not None:
-        agent.opt_rc.load_state_dict(state["opt_rc"])
-    if agent.lam_out is not None:
-        agent.lam_out.load_state_dict(state["lam_out"])
-    agent.cost_window = [float(c) for c in state.get("cost_window", [])]  # absent before the window
+    """Load :func:`agent_state`'s dict into ``agent`` (built with the run's resolved config); a state
+    written before the algorithms had parts is read through
+    :func:`fpo_ref.deep.checkpoint.upgrade_agent_state`."""
+    agent.load_full_state(state)
 
 
 _agent_state = agent_state  # the names before they were public (benchmarks/profile_epoch.py runs old trees)
@@ -256,8 +235,8 @@ def train(cfg: Config, resume: bool = False, out=sys.stdout) -> Path:
 
             # Multiplier (PPO-Lag), advantages, update.
             agent.update_multiplier(stats.mean("costs"), stats.costs)
-            advantages = agent.advantages(rollout)
-            metrics = agent.update(rollout, advantages, rng)
+            batch = agent.epoch_batch(rollout)
+            metrics = agent.update(batch, rng)
 
             # Log.
             dt = time.perf_counter() - t0
@@ -274,8 +253,7 @@ def train(cfg: Config, resume: bool = False, out=sys.stdout) -> Path:
             # Checkpoint; before it, F_phi for feasible-region plots (a resumed run redoes both).
             if is_snapshot_epoch(epoch + 1) or epoch == n_epochs - 1:
                 save_snapshot(run_dir, epoch + 1, {"epoch": epoch, "env_steps": env_steps,
-                                                   "f": agent.f.state_dict(),
-                                                   "norm": agent.norm.state_dict()})
+                                                   **agent.snapshot_state()})
             if (epoch + 1) % run.checkpoint_every == 0 or epoch == n_epochs - 1:
                 save_checkpoint(run_dir, {
                     "epoch": epoch, "env_steps": env_steps, "elapsed": elapsed,
@@ -283,7 +261,7 @@ def train(cfg: Config, resume: bool = False, out=sys.stdout) -> Path:
                     "numpy_rng": rng.bit_generator.state, "config": config_to_dict(cfg),
                 })
             if show:
-                print("\r" + epoch_line(row, epoch, n_epochs, run.algo, agent.lam_out is not None,
+                print("\r" + epoch_line(row, epoch, n_epochs, run.algo, not math.isnan(row["lam_out"]),
                                          time.perf_counter() - session_start, epoch + 1 - start_epoch),
                       file=out, flush=True)
     finally:

@@ -82,10 +82,10 @@ def probe(run: Path) -> None:
     for path in snaps:
         snap = torch.load(path, map_location="cpu", weights_only=False)
         probe_agent = copy.deepcopy(agent)
-        probe_agent.f.load_state_dict(snap["f"])
+        probe_agent.snapshot_critic.load_state_dict(snap["f"])
         probe_agent.norm.load_state_dict(snap["norm"])
         with torch.no_grad():
-            f = probe_agent.f(probe_agent.observe(x, update=False)).double().numpy().reshape(-1)
+            f = probe_agent.snapshot_critic(probe_agent.observe(x, update=False)).double().numpy().reshape(-1)
         inside = f <= eps
         check = ""
         if path == snaps[-1] and snap["epoch"] + 1 == int(cfg.run.total_steps // cfg.run.steps_per_epoch):

@@ -51,7 +51,7 @@ def probe(run: Path) -> None:
     if run_config(run).run.algo != "fpo":
         raise SystemExit(f"{run}: an FPO run is needed (this one is {run_config(run).run.algo})")
     cfg, agent, ro, _ = fresh_epoch(run)
-    a = agent.advantages(ro)
+    a = agent.epoch_batch(ro)
     c = ro.cost > 0
     f, adv_f = np.asarray(a.f).reshape(c.shape), np.asarray(a.adv_f).reshape(c.shape)
     done = ro.terminated | ro.truncated
@@ -71,8 +71,8 @@ def probe(run: Path) -> None:
           f"median {np.median(runs[c]):.0f}; {int(starts.sum())} runs begin in the epoch, "
           f"mean length {runs[starts].mean():.1f}")
     print(f"  at violating steps: corr(A_F, violating steps still ahead) {corr(adv_f[c], runs[c]):.2f}")
-    if agent.rc is not None:  # the release's recovery critic
-        adv_rc = np.asarray(a.adv_rc).reshape(c.shape)
+    if a.adv_rec is not None:  # the release's recovery critic
+        adv_rc = np.asarray(a.adv_rec).reshape(c.shape)
         print(f"  recovery advantage A_RC at violating steps: mean {adv_rc[c].mean():.4f}, std "
               f"{adv_rc[c].std():.4f}; corr(A_RC, violating steps still ahead) "
               f"{corr(adv_rc[c], runs[c]):.2f}")

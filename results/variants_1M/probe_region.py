@@ -32,13 +32,15 @@ from probe_common import corr, fresh_epoch, violation_ahead
 
 def probe(run: Path) -> None:
     cfg, agent, ro, stats = fresh_epoch(run)
-    a = agent.advantages(ro)
+    a = agent.epoch_batch(ro)
     c = (ro.cost > 0).astype(np.float64)
     mc = violation_ahead(ro.cost, ro.terminated | ro.truncated, cfg.ppo.cost_gamma)
     f, inside = a.f, a.feasible
     adv = agent.policy_advantage(a, np.arange(f.size))
-    lam_out = "" if agent.lam_out is None else f", lam_out {agent.lam_out.value:.2f}"
-    print(f"{run}: beta {agent.beta:.3f}{lam_out}, epoch's episodes: cost {stats.mean('costs'):.1f}, "
+    fpo = agent.algorithm
+    lam_out = "" if fpo.lam_out.value is None else f", lam_out {fpo.lam_out.value:.2f}"
+    print(f"{run}: beta {fpo.beta.optimizer.value:.3f}{lam_out}, epoch's episodes: "
+          f"cost {stats.mean('costs'):.1f}, "
           f"return {stats.mean('returns'):.1f}")
     print(f"  F_hat mean {f.mean():.3f}, share > 0.5 {np.mean(f > 0.5):.2f}, > 0.9 {np.mean(f > 0.9):.2f}; "
           f"corr(F_hat, MC) {corr(f, mc.reshape(-1)):.2f} (MC mean {mc.mean():.3f})")

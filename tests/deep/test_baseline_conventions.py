@@ -22,7 +22,7 @@ import pytest
 import torch
 
 from fpo_ref.deep import rollout as rollout_mod
-from fpo_ref.deep.agent import Advantages, Agent
+from fpo_ref.deep.agent import Agent, EpochBatch
 from fpo_ref.deep.checkpoint import load_checkpoint
 from fpo_ref.deep.config import (
     BASELINE_SWITCHES,
@@ -39,7 +39,7 @@ from fpo_ref.deep.config import (
 from fpo_ref.deep.rollout import Rollout
 from fpo_ref.deep.train import main
 
-from .test_train import kill_after_epoch_1
+from .test_train import add_rollout_tensors, kill_after_epoch_1
 
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "algorithm.md"
 #: float64 loops against float64 scans: only summation-order rounding (a few ulps of values O(10)).
@@ -55,9 +55,11 @@ def _in_tmp(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
 
 
-def _agent(algo: str = "ppo_lag", obs_dim: int = 3, act_dim: int = 2, seed: int = 0, **baseline) -> Agent:
+def _agent(algo: str = "ppo_lag", obs_dim: int = 3, act_dim: int = 2, seed: int = 0, ppo: dict | None = None,
+           **baseline) -> Agent:
     cfg = resolve(Config(run=RunConfig(algo=algo)))
-    cfg = dataclasses.replace(cfg, baseline=dataclasses.replace(cfg.baseline, **baseline))
+    cfg = dataclasses.replace(cfg, baseline=dataclasses.replace(cfg.baseline, **baseline),
+                              ppo=dataclasses.replace(cfg.ppo, **(ppo or {})))
     return Agent(obs_dim, act_dim, cfg, torch.Generator().manual_seed(seed))
 
 
@@ -78,6 +80,7 @@ class _Episodes:
         inside = ~end[:-1]
         self.v_next[:-1][inside] = self.v[1:][inside]
         self.f_next[:-1][inside] = self.f[1:][inside]
+        add_rollout_tensors(self, shape)
 
 
 def _omnisafe_cost_gae(ro: _Episodes, gamma: float, lam: float) -> np.ndarray:
@@ -110,15 +113,15 @@ def test_cost_gae_with_the_reward_gamma_and_centred_matches_a_per_step_loop():
     agent = _agent()  # the default: OmniSafe's conventions
     ppo = agent.cfg.ppo
     assert (ppo.gamma, ppo.cost_gamma) == (0.99, 0.95)
-    a = agent.advantages(ro)
+    a = agent.epoch_batch(ro)
     expected = _omnisafe_cost_gae(ro, ppo.gamma, ppo.lam_c).reshape(-1)
-    np.testing.assert_allclose(a.adv_f, expected, rtol=0, atol=ATOL)
-    np.testing.assert_allclose(a.adv_f_n, expected - expected.mean(), rtol=0, atol=ATOL)
-    assert abs(a.adv_f_n.std() - 1.0) > 0.05  # only centred: not scaled to unit spread
+    np.testing.assert_allclose(a.adv_c, expected, rtol=0, atol=ATOL)
+    np.testing.assert_allclose(a.adv_c_n, expected - expected.mean(), rtol=0, atol=ATOL)
+    assert abs(a.adv_c_n.std() - 1.0) > 0.05  # only centred: not scaled to unit spread
     # The reward advantage is standardised either way (onpolicy_buffer.py lines 233-234).
     assert a.adv_r_n.mean() == pytest.approx(0.0, abs=1e-12) and a.adv_r_n.std() == pytest.approx(1.0, 1e-6)
     # The cost critic regresses on the same (uncentred) GAE target as OmniSafe's target_value_c.
-    np.testing.assert_allclose(a.f + a.adv_f, ro.f.reshape(-1) + expected, rtol=0, atol=ATOL)
+    np.testing.assert_allclose(a.cost_v + a.adv_c, ro.f.reshape(-1) + expected, rtol=0, atol=ATOL)
 
 
 def test_our_conventions_discount_the_cost_with_cost_gamma_and_standardise():
@@ -126,15 +129,15 @@ def test_our_conventions_discount_the_cost_with_cost_gamma_and_standardise():
     ro = _Episodes(rng)
     agent = _agent(cost_gae_gamma="cost", cost_adv_norm="standardize")
     ppo = agent.cfg.ppo
-    a = agent.advantages(ro)
+    a = agent.epoch_batch(ro)
     expected = _omnisafe_cost_gae(ro, ppo.cost_gamma, ppo.lam_c).reshape(-1)
-    np.testing.assert_allclose(a.adv_f, expected, rtol=0, atol=ATOL)
-    np.testing.assert_allclose(a.adv_f_n, (expected - expected.mean()) / (expected.std() + 1e-8),
+    np.testing.assert_allclose(a.adv_c, expected, rtol=0, atol=ATOL)
+    np.testing.assert_allclose(a.adv_c_n, (expected - expected.mean()) / (expected.std() + 1e-8),
                                rtol=0, atol=ATOL)
     # Each switch alone: the reward gamma with standardisation.
-    mixed = _agent(cost_gae_gamma="reward", cost_adv_norm="standardize").advantages(ro)
+    mixed = _agent(cost_gae_gamma="reward", cost_adv_norm="standardize").epoch_batch(ro)
     other = _omnisafe_cost_gae(ro, ppo.gamma, ppo.lam_c).reshape(-1)
-    np.testing.assert_allclose(mixed.adv_f_n, (other - other.mean()) / (other.std() + 1e-8),
+    np.testing.assert_allclose(mixed.adv_c_n, (other - other.mean()) / (other.std() + 1e-8),
                                rtol=0, atol=ATOL)
 
 
@@ -142,11 +145,9 @@ def test_without_adv_normalize_the_cost_advantage_is_raw_under_both_conventions(
     rng = np.random.default_rng(3)
     ro = _Episodes(rng)
     for norm in ("center", "standardize"):
-        agent = _agent(cost_adv_norm=norm)
-        raw = dataclasses.replace(agent.cfg.ppo, adv_normalize=False)
-        agent.cfg = dataclasses.replace(agent.cfg, ppo=raw)
-        a = agent.advantages(ro)
-        np.testing.assert_array_equal(a.adv_f_n, a.adv_f)
+        agent = _agent(cost_adv_norm=norm, ppo={"adv_normalize": False})
+        a = agent.epoch_batch(ro)
+        np.testing.assert_array_equal(a.adv_c_n, a.adv_c)
 
 
 def test_lagrange_cost_window_is_the_mean_of_the_last_episodes_across_epochs():
@@ -159,25 +160,25 @@ def test_lagrange_cost_window_is_the_mean_of_the_last_episodes_across_epochs():
     for _ in range(6):
         costs = list(rng.integers(0, 20, size=int(rng.integers(1, 4))).astype(float))
         reference.extend(costs)
-        j_c = agent.multiplier_cost(float(np.mean(costs)), costs)
+        j_c = agent.algorithm.multiplier.window.cost(float(np.mean(costs)), costs)
         assert j_c == pytest.approx(np.mean(reference), abs=1e-12)
     # 0 (ours): the epoch's mean, whatever came before.
     ours = _agent(lagrange_cost_window=0)
-    assert ours.multiplier_cost(3.5, [1.0, 6.0]) == 3.5
+    assert ours.algorithm.multiplier.window.cost(3.5, [1.0, 6.0]) == 3.5
     # The step: J_c from the window, one Adam step from 0.001 with lr 0.035.
     lag = _agent(lagrange_cost_window=2)
     lag.update_multiplier(4.0, [4.0])
-    lam1 = float(lag.multiplier.detach())
+    lam1 = lag.algorithm.multiplier.value
     assert lam1 == pytest.approx(0.001 + 0.035 * 4.0 / (4.0 + 1e-8), abs=1e-7)  # float32 parameter
     lag.update_multiplier(0.0, [0.0, 0.0])  # the window is now (0, 0): g = 0, Adam's momentum carries on
     m2 = 0.9 * 0.1 * 4.0 / (1 - 0.9**2)
     v2 = 0.999 * 0.001 * 16.0 / (1 - 0.999**2)
     lam2 = lam1 + 0.035 * m2 / (math.sqrt(v2) + 1e-8)
-    assert float(lag.multiplier.detach()) == pytest.approx(lam2, abs=1e-6)
-    assert lag.cost_window == [0.0, 0.0]
+    assert lag.algorithm.multiplier.value == pytest.approx(lam2, abs=1e-6)
+    assert lag.algorithm.multiplier.window.costs == [0.0, 0.0]
 
 
-def _one_batch(agent: Agent, obs_dim: int, act_dim: int, n: int = 16) -> tuple[Rollout, Advantages]:
+def _one_batch(agent: Agent, obs_dim: int, act_dim: int, n: int = 16) -> EpochBatch:
     rng = np.random.default_rng(5)
     obs = torch.as_tensor(rng.normal(size=(n, 1, obs_dim)), dtype=torch.float32)
     with torch.no_grad():
@@ -187,10 +188,7 @@ def _one_batch(agent: Agent, obs_dim: int, act_dim: int, n: int = 16) -> tuple[R
     zeros = np.zeros((n, 1))
     ro = Rollout(obs, act, logp, dist.mean, dist.stddev, r=zeros, cost=zeros, terminated=zeros.astype(bool),
                  truncated=zeros.astype(bool), v=zeros, v_next=zeros, f=zeros, f_next=zeros)
-    flat = np.zeros(n)
-    a = Advantages(adv_r=flat, adv_f=flat, v=flat, f=flat, adv_r_n=flat, adv_f_n=flat, f_mask=flat,
-                   feasible=np.ones(n, bool), violating=np.zeros(n, bool))
-    return ro, a
+    return agent.epoch_batch(ro)  # zero rewards: zero advantages
 
 
 @pytest.mark.parametrize(("reduce", "dims"), [("sum", 3), ("mean", 1)])
@@ -198,12 +196,10 @@ def test_entropy_bonus_is_summed_or_averaged_over_action_dimensions(reduce, dims
     """With zero advantages the policy loss is -coef * bonus; at log std s the Gaussian's entropy
     per dimension is 1/2 + log(2 pi)/2 + s (closed form)."""
     obs_dim, act_dim = 4, 3
-    agent = _agent("ppo", obs_dim, act_dim, entropy_reduce=reduce)
-    agent.cfg = dataclasses.replace(agent.cfg, ppo=dataclasses.replace(agent.cfg.ppo, update_iters=1,
-                                                                         batch_size=64))
+    agent = _agent("ppo", obs_dim, act_dim, entropy_reduce=reduce, ppo={"update_iters": 1, "batch_size": 64})
     log_std = float(agent.actor.log_std[0].detach())
-    ro, a = _one_batch(agent, obs_dim, act_dim)
-    out = agent.update(ro, a, np.random.default_rng(0))
+    a = _one_batch(agent, obs_dim, act_dim)
+    out = agent.update(a, np.random.default_rng(0))
     per_dim = 0.5 + 0.5 * math.log(2 * math.pi) + log_std
     coef = agent.cfg.ppo.entropy_coef
     assert coef == 0.01
@@ -212,7 +208,7 @@ def test_entropy_bonus_is_summed_or_averaged_over_action_dimensions(reduce, dims
 
 
 def _linears(agent: Agent):
-    for net in (agent.actor.mean, agent.v.net, agent.f.net):
+    for net in (agent.actor.mean, agent.v.net, agent.cost_critic.net):
         yield from (m for m in net if isinstance(m, torch.nn.Linear))
 
 
@@ -365,5 +361,5 @@ def test_ppo_lag_with_the_preset_trains_records_its_switches_and_resumes_exactly
     assert _rows(cut) == _rows(full)
     multipliers = [float(r["multiplier"]) for r in _rows(full)]
     assert multipliers[0] > 0.001 and multipliers[0] < multipliers[1] < multipliers[2]  # J_c > 0
-    window = load_checkpoint(full)["agent"]["cost_window"]
+    window = load_checkpoint(full)["agent"]["multiplier"]["cost_window"]
     assert len(window) == 3 and max(window) > 0

@@ -15,7 +15,7 @@ from fpo_ref.deep import feasible_region as fr
 from fpo_ref.deep import train as train_mod
 from fpo_ref.deep.agent import Agent
 from fpo_ref.deep.checkpoint import list_snapshots, load_checkpoint, load_snapshot, save_snapshot
-from fpo_ref.deep.config import Config, PPOConfig, RunConfig, config_to_dict
+from fpo_ref.deep.config import Config, PPOConfig, RunConfig, apply_conventions, apply_variant, config_to_dict
 
 #: F_phi is a float32 network; the reference forward pass is float64 numpy.
 F32_TOL = 1e-5
@@ -55,8 +55,9 @@ class FakeNavigation(gymnasium.Env):
 
 
 def _cfg(run_dir, algo="fpo", env=FAKE_ID) -> Config:
-    return Config(run=RunConfig(env=env, algo=algo, run_dir=str(run_dir)),
-                  ppo=PPOConfig(actor_lr=1e-4, entropy_coef=0.0, batch_size=100))
+    cfg = Config(run=RunConfig(env=env, algo=algo, run_dir=str(run_dir)),
+                 ppo=PPOConfig(actor_lr=1e-4, entropy_coef=0.0, batch_size=100))
+    return apply_conventions(apply_variant(cfg))
 
 
 def _agent(cfg: Config, seed: int, obs_dim: int = 5) -> Agent:
@@ -76,7 +77,8 @@ def fake_run(tmp_path):
     agents = {}
     for k, seed in ((1, 11), (5, 12)):
         agents[str(k)] = a = _agent(cfg, seed)
-        save_snapshot(run_dir, k, {"epoch": k - 1, "env_steps": 1000 * k, "f": a.f.state_dict(),
+        save_snapshot(run_dir, k, {"epoch": k - 1, "env_steps": 1000 * k,
+                                   "f": a.feasibility_critic.state_dict(),
                                    "norm": a.norm.state_dict()})
     agents["last"] = a = _agent(cfg, 13)
     torch.save({"epoch": 9, "env_steps": 10_000, "agent": {"model": a.state_dict()}},
@@ -88,7 +90,7 @@ def _reference_f(agent: Agent, raw: np.ndarray) -> np.ndarray:
     """RunningNorm then the tanh MLP then the sigmoid, in float64 numpy from the state dicts."""
     norm = {k: v.numpy() for k, v in agent.norm.state_dict().items()}
     x = np.clip((raw - norm["mean"]) / np.sqrt(norm["var"] + 1e-8), -10.0, 10.0)
-    sd = {k: v.double().numpy() for k, v in agent.f.state_dict().items()}
+    sd = {k: v.double().numpy() for k, v in agent.feasibility_critic.state_dict().items()}
     layers = sorted({int(k.split(".")[1]) for k in sd})
     for i, layer in enumerate(layers):
         x = x @ sd[f"net.{layer}.weight"].T + sd[f"net.{layer}.bias"]
@@ -145,7 +147,7 @@ def test_train_keeps_snapshots_and_a_velocity_run_is_refused(tmp_path, monkeypat
     last, ckpt = load_snapshot(run_dir, 6), load_checkpoint(run_dir)
     assert (last["epoch"], last["env_steps"]) == (5, 1200) and load_snapshot(run_dir, 2)["env_steps"] == 400
     for key, value in last["f"].items():
-        assert torch.equal(value, ckpt["agent"]["model"][f"f.{key}"])
+        assert torch.equal(value, ckpt["agent"]["model"][f"feasibility_critic.{key}"])
     for key, value in last["norm"].items():
         assert torch.equal(value, ckpt["agent"]["model"][f"norm.{key}"])
     assert fr.main([str(run_dir)]) == 2
@@ -164,7 +166,7 @@ def test_smoke_on_the_real_point_goal_task(tmp_path):
     cfg = _cfg(tmp_path, env=env_id)
     (tmp_path / "config.json").write_text(json.dumps(config_to_dict(cfg)))
     agent = _agent(cfg, 0, obs_dim)
-    save_snapshot(tmp_path, 1, {"epoch": 0, "env_steps": 20_000, "f": agent.f.state_dict(),
+    save_snapshot(tmp_path, 1, {"epoch": 0, "env_steps": 20_000, "f": agent.feasibility_critic.state_dict(),
                                 "norm": agent.norm.state_dict()})
     region = fr.feasible_region(tmp_path, grid=5)
     assert region.values.shape == (1, 5, 5) and np.all((region.values > 0) & (region.values < 1))

@@ -12,6 +12,7 @@ own too: the gradient clip and Adam's multi-tensor step against torch's.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 
 import numpy as np
@@ -43,19 +44,25 @@ def _reference_critic_step(agent: Agent, critic, opt, loss) -> float:
     return float(loss.detach())
 
 
-def _reference_update(self: Agent, ro: Rollout, a, rng: np.random.Generator) -> dict[str, float]:
-    """Reference: ``Agent.update`` as it was (``self`` is the agent)."""
-    ppo, fpo = self.cfg.ppo, self.cfg.fpo
-    obs = ro.obs.reshape(-1, ro.obs.shape[-1])
-    act = ro.act.reshape(-1, ro.act.shape[-1])
-    logp_old = ro.logp.reshape(-1)
-    old_dist = torch.distributions.Normal(ro.mu.reshape(act.shape), ro.std.reshape(act.shape),
-                                          validate_args=False)
-    t = {k: torch.as_tensor(getattr(a, k), dtype=torch.float32) for k in ("adv_r", "adv_f", "v", "f")}
+def _reference_update(self: Agent, a, rng: np.random.Generator) -> dict[str, float]:
+    """Reference: ``Agent.update`` as it was (``self`` is the agent; its networks, optimisers and
+    scalars are reached by their names, the algorithm's switches read from the config)."""
+    ppo, fpo, algo = self.cfg.ppo, self.cfg.fpo, self.cfg.run.algo
+    cdf = algo == "fpo" and fpo.feasibility == "cdf"
+    obs, act, logp_old = a.obs, a.act, a.logp_old
+    old_dist = torch.distributions.Normal(a.old_loc, a.old_scale, validate_args=False)
+    # The second critic (FPO's F_phi, PPO-Lag's cost critic) and the recovery critic, with their data.
+    second = {"fpo": ("feasibility_critic", "f", "adv_f"),
+              "ppo_lag": ("cost_critic", "cost_v", "adv_c")}.get(algo)
+    rc = getattr(self, "recovery_critic", None)
+    opts = {c.name: c.opt for c in self.critics_trained}
+    t = {k: torch.as_tensor(getattr(a, k), dtype=torch.float32) for k in ("adv_r", "v")}
+    if second is not None:
+        t["f"], t["adv_f"] = (torch.as_tensor(getattr(a, k), dtype=torch.float32) for k in second[1:])
+    if rc is not None:
+        t["rc"], t["adv_rc"] = (torch.as_tensor(x, dtype=torch.float32) for x in (a.rec, a.adv_rec))
     n = obs.shape[0]
     batch = min(ppo.batch_size, n)
-    if self.rc is not None:
-        t.update({k: torch.as_tensor(getattr(a, k), dtype=torch.float32) for k in ("rc", "adv_rc")})
     sums = dict.fromkeys(("loss_pi", "loss_v", "loss_f", "loss_rc", "clip_frac", "entropy"), 0.0)
     steps = iters = 0
     kl = 0.0
@@ -67,12 +74,13 @@ def _reference_update(self: Agent, ro: Rollout, a, rng: np.random.Generator) -> 
             ti = torch.as_tensor(idx)
             sums["loss_v"] += _reference_critic_step(self, self.v, self.opt_v, core.value_loss(
                 self.v(obs[ti]), t["v"][ti], t["adv_r"][ti]))
-            if self.algo != "ppo":
-                sums["loss_f"] += _reference_critic_step(self, self.f, self.opt_f, core.feasibility_loss(
-                    self.f(obs[ti]), t["f"][ti], t["adv_f"][ti], clip_target=self.clip_f_target))
-            if self.rc is not None:
-                sums["loss_rc"] += _reference_critic_step(self, self.rc, self.opt_rc, core.feasibility_loss(
-                    self.rc(obs[ti]), t["rc"][ti], t["adv_rc"][ti]))
+            if second is not None:
+                f = getattr(self, second[0])
+                sums["loss_f"] += _reference_critic_step(self, f, opts[second[0]], core.feasibility_loss(
+                    f(obs[ti]), t["f"][ti], t["adv_f"][ti], clip_target=cdf and fpo.clip_f_target))
+            if rc is not None:
+                loss = core.feasibility_loss(rc(obs[ti]), t["rc"][ti], t["adv_rc"][ti])
+                sums["loss_rc"] += _reference_critic_step(self, rc, opts["recovery_critic"], loss)
             dist = self.actor.distribution(obs[ti])
             ratio = torch.exp(dist.log_prob(act[ti]).sum(-1) - logp_old[ti])
             adv_bar = torch.as_tensor(self.policy_advantage(a, idx), dtype=torch.float32)
@@ -85,8 +93,8 @@ def _reference_update(self: Agent, ro: Rollout, a, rng: np.random.Generator) -> 
             loss_pi.backward()
             nn.utils.clip_grad_norm_(self.actor.parameters(), ppo.max_grad_norm)
             self.opt_actor.step()
-            if self.algo == "fpo" and fpo.beta_update == "minibatch":
-                self.step_beta(a.f[idx], a.adv_f[idx], ratio.detach().double().numpy())
+            if algo == "fpo" and fpo.beta_update == "minibatch":
+                _reference_step_beta(self, a.f[idx], a.adv_f[idx], ratio.detach().double().numpy())
             sums["loss_pi"] += float(loss_pi.detach())
             sums["entropy"] += float(entropy.detach())
             sums["clip_frac"] += float(((ratio - 1).abs() > ppo.clip).float().mean())
@@ -96,20 +104,21 @@ def _reference_update(self: Agent, ro: Rollout, a, rng: np.random.Generator) -> 
             kl = float(torch.distributions.kl_divergence(old_dist, new_dist).sum(-1).mean())
         if kl > ppo.target_kl:
             break
-    if self.algo == "fpo" and (fpo.beta_update == "epoch" or self.lam_out is not None):
+    lam_out = self.algorithm.lam_out if cdf and fpo.lam_out else None
+    if algo == "fpo" and (fpo.beta_update == "epoch" or lam_out is not None):
         with torch.no_grad():
             ratio_all = torch.exp(self.actor.log_prob(obs, act) - logp_old).double().numpy()
         j_beta, j_lam = core.released_multiplier_terms(a.f, a.adv_f, ratio_all, a.feasible,
                                                        self.cfg.ppo.cost_gamma, fpo.eps)
         if fpo.beta_update == "epoch":
             if fpo.beta_objective == "released":
-                self._step_beta_by(j_beta)
+                _reference_step_beta_by(self, j_beta)
             else:
-                self.step_beta(a.f, a.adv_f, ratio_all)
-        if self.lam_out is not None:
-            self.lam_out.step(j_lam)
+                _reference_step_beta(self, a.f, a.adv_f, ratio_all)
+        if lam_out is not None:
+            lam_out.step(j_lam)
     out = {k: v / max(steps, 1) for k, v in sums.items()}
-    if self.rc is None:
+    if rc is None:
         out["loss_rc"] = float("nan")
     returns = a.v + a.adv_r
     var = np.var(returns)
@@ -117,14 +126,38 @@ def _reference_update(self: Agent, ro: Rollout, a, rng: np.random.Generator) -> 
         approx_kl=kl,
         update_iters=float(iters),
         explained_variance=float(1 - np.var(returns - a.v) / var) if var > 0 else float("nan"),
-        feasible_share=float(np.mean(a.feasible)) if self.algo == "fpo" else float("nan"),
+        feasible_share=float(np.mean(a.feasible)) if algo == "fpo" else float("nan"),
         violating_share=float(np.mean(a.violating)),
-        beta=self.beta,
-        lam_out=float("nan") if self.lam_out is None else self.lam_out.value,
-        multiplier=float(self.multiplier.detach()),
+        beta=self.algorithm.beta.optimizer.value if algo == "fpo" else fpo.beta_init,
+        lam_out=float("nan") if lam_out is None else lam_out.value,
+        multiplier=float(self.algorithm.multiplier.param.detach()) if algo == "ppo_lag"
+        else float(torch.tensor(self.cfg.lagrange.lagrange_init)),
         log_std=float(self.actor.log_std.detach().mean()),
     )
     return out
+
+
+def _reference_step_beta(self: Agent, f, adv_f, ratio) -> None:
+    """Eq. (14): the plain step ``core.beta_step``, or Adam on the increment."""
+    fpo, beta = self.cfg.fpo, self.algorithm.beta.optimizer
+    if fpo.beta_optimizer == "step":
+        gamma = self.cfg.ppo.cost_gamma
+        beta.value = core.beta_step(beta.value, f, adv_f, ratio, gamma, fpo.eps, fpo.beta_lr)
+        return
+    _reference_step_beta_by(self, core.beta_increment(f, adv_f, ratio, self.cfg.ppo.cost_gamma, fpo.eps))
+
+
+def _reference_step_beta_by(self: Agent, g: float) -> None:
+    fpo, beta = self.cfg.fpo, self.algorithm.beta.optimizer
+    if fpo.beta_optimizer == "step":
+        beta.value = beta.value + fpo.beta_lr * g
+        return
+    with torch.no_grad():
+        beta.param.fill_(beta.value)
+    beta.opt.zero_grad()
+    beta.param.grad = torch.tensor(-g, dtype=torch.float64)
+    beta.opt.step()
+    beta.value = float(beta.param.detach())
 
 
 # ---- the comparison ---------------------------------------------------------------------------
@@ -137,7 +170,7 @@ def _batch(agent: Agent, seed: int, reward_scale: float) -> Rollout:
         dist = agent.actor.distribution(obs)
         act = dist.mean + dist.stddev * torch.randn(dist.mean.shape, generator=gen)
         logp = dist.log_prob(act).sum(-1)
-        values = {name: getattr(agent, name)(obs).double().numpy() for name in agent.critic_names}
+        values = {name: net(obs).double().numpy() for name, net in agent.rollout_critics}
     terminated = rng.random((T, N_ENVS)) < 0.05
     truncated = ~terminated & (rng.random((T, N_ENVS)) < 0.05)
     nexts = {f"{name}_next": np.roll(v, -1, axis=0) + 0.01 * rng.normal(size=v.shape)
@@ -179,12 +212,9 @@ def _train(update, cfg: Config, act_dim: int):
     for epoch in range(2):
         ro = _batch(agent, epoch, reward_scale=30.0)
         agent.update_multiplier(0.4 + epoch, [0.4 + epoch])
-        metrics.append(update(agent, ro, agent.advantages(ro), rng))
-    opts = {name: getattr(agent, f"opt_{name}").state_dict()
-            for name in ("actor", "v", "f", "multiplier", "beta")}
-    if agent.rc is not None:
-        opts["rc"] = agent.opt_rc.state_dict()
-    return agent, metrics, opts
+        metrics.append(update(agent, agent.epoch_batch(ro), rng))
+    state = agent.full_state()  # every optimiser and scalar
+    return agent, metrics, {k: v for k, v in state.items() if k != "model"}
 
 
 def _same(a, b, path: str = "") -> None:
@@ -210,10 +240,8 @@ def test_update_is_the_previous_update_bit_for_bit(case, act_dim):
     ref_agent, ref_metrics, ref_opts = _train(_reference_update, CASES[case], act_dim)
     new_agent, new_metrics, new_opts = _train(Agent.update, CASES[case], act_dim)
     _same(new_agent.state_dict(), ref_agent.state_dict(), "model")
-    _same(new_opts, ref_opts, "optimisers")  # includes the groups' settings (foreach as configured)
-    assert new_agent.beta == ref_agent.beta
-    if ref_agent.lam_out is not None:
-        assert new_agent.lam_out.value == ref_agent.lam_out.value
+    # The optimisers with their groups' settings (foreach as configured), beta, lam_out.
+    _same(new_opts, ref_opts, "optimisers")
     for ref, new in zip(ref_metrics, new_metrics, strict=True):
         _same(new, ref, "metrics")
     if case == "fpo-clipped-early-stop":
@@ -224,11 +252,11 @@ def test_the_update_reports_a_diverged_critic_before_stepping_it():
     cfg = CASES["fpo"]
     agent = Agent(OBS_DIM, ACT_DIM, cfg, torch.Generator().manual_seed(0))
     ro = _batch(agent, 0, reward_scale=1.0)
-    a = agent.advantages(ro)
-    a.adv_r = np.full_like(a.adv_r, np.inf)
+    a = agent.epoch_batch(ro)
+    a = dataclasses.replace(a, adv_r=np.full_like(a.adv_r, np.inf))
     before = copy.deepcopy(agent.v.state_dict())
     with pytest.raises(TrainingDiverged, match="critic loss is inf"):
-        agent.update(ro, a, np.random.default_rng(0))
+        agent.update(a, np.random.default_rng(0))
     _same(agent.v.state_dict(), before, "v")
 
 
@@ -276,10 +304,12 @@ def test_the_epoch_advantage_is_the_minibatch_advantage():
     """``Ā`` computed once per epoch and then indexed equals ``policy_advantage`` of the minibatch."""
     for case in ("fpo", "fpo-released", "ppo_lag-omnisafe", "ppo-omnisafe"):
         agent = Agent(OBS_DIM, ACT_DIM, CASES[case], torch.Generator().manual_seed(0))
-        agent.beta = 0.37
-        with torch.no_grad():
-            agent.multiplier.fill_(0.8)
-        a = agent.advantages(_batch(agent, 3, reward_scale=5.0))
+        if case.startswith("fpo"):
+            agent.algorithm.beta.optimizer.value = 0.37
+        if case.startswith("ppo_lag"):
+            with torch.no_grad():
+                agent.algorithm.multiplier.param.fill_(0.8)
+        a = agent.epoch_batch(_batch(agent, 3, reward_scale=5.0))
         whole = agent._epoch_policy_advantage(a)
         idx = np.random.default_rng(0).permutation(T * N_ENVS)[:40]
         expected = torch.as_tensor(agent.policy_advantage(a, idx), dtype=torch.float32)

@@ -2,7 +2,9 @@
 
 Checked against the checkpoint file itself (read with torch, not through the function): every tensor
 of the networks, every optimizer's state and ``beta`` are the checkpoint's, for committed runs of each
-algorithm family and for a run trained here.
+algorithm family and for a run trained here. The committed checkpoints predate the agent's parts;
+their keys are mapped here by the renames written out in :func:`_expected_state` (not by the code
+under test), and every committed ``checkpoint.pt`` and snapshot under ``results/`` loads.
 """
 
 from __future__ import annotations
@@ -32,13 +34,68 @@ def _same(a, b) -> bool:
     return a == b
 
 
+def _expected_state(raw: dict, algo: str, recovery: bool, lam_out: bool, adam_beta: bool) -> dict:
+    """The current layout of a checkpoint written before the algorithms had parts, by hand: ``f.*`` is
+    FPO's ``feasibility_critic`` or PPO-Lag's ``cost_critic``, ``rc.*`` the ``recovery_critic``;
+    PPO-Lag's multiplier (model key ``multiplier``) with its Adam and cost window, FPO's ``beta``
+    (with its Adam under ``--beta-optimizer adam``) and ``lam_out``; nothing else."""
+    second = {"fpo": "feasibility_critic", "ppo_lag": "cost_critic"}.get(algo)
+    model = {}
+    for key, value in raw["model"].items():
+        if key.startswith("f."):
+            if second:
+                model[second + key[1:]] = value
+        elif key.startswith("rc."):
+            model["recovery_critic" + key[2:]] = value
+        elif key != "multiplier":
+            model[key] = value
+    out = {"format": 2, "model": model, "opt_actor": raw["opt_actor"], "opt_v": raw["opt_v"]}
+    if second:
+        out[f"opt_{second}"] = raw["opt_f"]
+    if recovery:
+        out["opt_recovery_critic"] = raw["opt_rc"]
+    if algo == "ppo_lag":
+        out["multiplier"] = {"value": raw["model"]["multiplier"], "opt": raw["opt_multiplier"],
+                             "cost_window": raw.get("cost_window", [])}
+    if algo == "fpo":
+        out["beta"] = {"value": raw["beta"], **({"opt": raw["opt_beta"]} if adam_beta else {})}
+        out["lam_out"] = raw["lam_out"] if lam_out else None
+    return out
+
+
 @pytest.mark.parametrize("run", COMMITTED, ids=lambda r: r.name)
 def test_committed_run_loads_as_its_checkpoint(run):
     cfg, agent, _ = load_trained_agent(run)
     raw = torch.load(run / "checkpoint.pt", map_location="cpu", weights_only=False)
     assert cfg.run.env == "SafetySwimmerVelocity-v1"
-    assert _same(agent.state_dict(), raw["agent"]["model"])
-    assert _same(agent_state(agent), raw["agent"])
+    released = run.name.startswith("fpo-released")
+    expected = _expected_state(raw["agent"], cfg.run.algo, recovery=released, lam_out=released,
+                               adam_beta=released)
+    assert _same(agent.state_dict(), expected["model"])
+    assert _same(agent_state(agent), expected)
+
+
+def _committed_runs() -> list[Path]:
+    return sorted(p.parent for p in (ROOT / "results").rglob("checkpoint.pt"))
+
+
+@pytest.mark.parametrize("run", _committed_runs(), ids=lambda r: str(r.relative_to(ROOT / "results")))
+def test_every_committed_checkpoint_and_snapshot_loads(run):
+    """Every committed run folder's checkpoint loads into the agent of its config (its tensors by the
+    hand-written renames), and each of its snapshots' critic loads into the critic snapshots keep."""
+    cfg, agent, _ = load_trained_agent(run)
+    raw = torch.load(run / "checkpoint.pt", map_location="cpu", weights_only=False)["agent"]
+    if "format" not in raw:  # written before the algorithms had parts
+        fpo = cfg.fpo
+        cdf = cfg.run.algo == "fpo" and fpo.feasibility == "cdf"
+        raw = _expected_state(raw, cfg.run.algo, recovery=cdf and fpo.recovery_critic,
+                              lam_out=cdf and fpo.lam_out, adam_beta=fpo.beta_optimizer == "adam")
+    assert _same(agent.state_dict(), raw["model"])
+    for snap in sorted((run / "snapshots").glob("epoch-*.pt")):
+        state = torch.load(snap, map_location="cpu", weights_only=True)
+        agent.norm.load_state_dict(state["norm"])
+        if agent.snapshot_critic is not None:
+            agent.snapshot_critic.load_state_dict(state["f"])
 
 
 def test_trained_here_round_trips(tmp_path):

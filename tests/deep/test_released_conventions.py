@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import torch
 
-from fpo_ref.deep.agent import Advantages, Agent
+from fpo_ref.deep.agent import Agent
 from fpo_ref.deep.config import (
     BASELINE_INIT_LOG_STD,
     BASELINE_SWITCHES,
@@ -141,7 +141,7 @@ def test_bias_init_draws_every_networks_biases_the_recovery_critics_last():
     """U(-b, b), b = 1/sqrt(fan_in): all within b and E[(bias/b)^2] = 1/3; over the ~520 biases of
     the four networks the sample mean of (bias/b)^2 has std sqrt(4/45/520) = 0.013 (5 sigma: 0.065)."""
     release = _agent("--variant", "released")
-    nets = (release.actor.mean, release.v.net, release.f.net, release.rc.net)
+    nets = (release.actor.mean, release.v.net, release.feasibility_critic.net, release.recovery_critic.net)
     scaled = []
     for lin in (lin for net in nets for lin in _linears(net)):
         bound = 1.0 / math.sqrt(lin.in_features)
@@ -151,14 +151,14 @@ def test_bias_init_draws_every_networks_biases_the_recovery_critics_last():
     assert len(scaled) > 500
     assert np.mean(scaled) == pytest.approx(1 / 3, abs=5 * math.sqrt(4 / 45 / len(scaled)))
     zeros = _agent("--variant", "released", "--bias-init", "zeros")
-    for other in (zeros.actor.mean, zeros.v.net, zeros.f.net, zeros.rc.net):
+    for other in (zeros.actor.mean, zeros.v.net, zeros.feasibility_critic.net, zeros.recovery_critic.net):
         for z in _linears(other):
             assert torch.count_nonzero(z.bias) == 0
     # The other networks' weights come first, so they are as with zero biases; R_psi (weights,
     # then biases) comes last, so the other networks are as without it, biases included.
     without = _agent("--variant", "released", "--recovery-critic", "false")
-    for net, z, w in zip(nets[:3], (zeros.actor.mean, zeros.v.net, zeros.f.net),
-                         (without.actor.mean, without.v.net, without.f.net), strict=True):
+    for net, z, w in zip(nets[:3], (zeros.actor.mean, zeros.v.net, zeros.feasibility_critic.net),
+                         (without.actor.mean, without.v.net, without.feasibility_critic.net), strict=True):
         for u, lz, lw in zip(_linears(net), _linears(z), _linears(w), strict=True):
             assert torch.equal(u.weight, lz.weight) and torch.equal(u.weight, lw.weight)
             assert torch.equal(u.bias, lw.bias)
@@ -193,12 +193,9 @@ def test_entropy_bonus_of_fpo_is_averaged_over_action_dimensions_under_the_relea
         ro = Rollout(obs, act, logp, dist.mean, dist.stddev, r=zeros, cost=zeros,
                      terminated=zeros.astype(bool), truncated=zeros.astype(bool), v=zeros, v_next=zeros,
                      f=zeros, f_next=zeros, rc=zeros, rc_next=zeros)
-        flat = np.zeros(n)
-        a = Advantages(adv_r=flat, adv_f=flat, v=flat, f=flat, adv_r_n=flat, adv_f_n=flat, f_mask=flat,
-                       rc=flat, adv_rc=flat, adv_rc_n=flat, feasible=np.ones(n, bool),
-                       violating=np.zeros(n, bool))
+        a = agent.epoch_batch(ro)  # zero rewards, costs and critic values: zero advantages
         log_std = float(agent.actor.log_std[0].detach())
-        out = agent.update(ro, a, np.random.default_rng(0))
+        out = agent.update(a, np.random.default_rng(0))
         per_dim = 0.5 + 0.5 * math.log(2 * math.pi) + log_std
         assert out["loss_pi"] == pytest.approx(-0.01 * dims * per_dim, abs=1e-7), argv  # float32 network
         assert out["entropy"] == pytest.approx(act_dim * per_dim, abs=1e-6)  # logged: the full entropy

@@ -17,7 +17,7 @@ from fpo_ref.deep.config import VARIANT_SWITCHES, Config, ConfigError, FPOConfig
 from fpo_ref.deep.envs import known_env_ids
 from fpo_ref.deep.train import main
 
-from .test_train import TINY, _rows, _without_timing, kill_after_epoch_1
+from .test_train import TINY, _rows, _without_timing, add_rollout_tensors, kill_after_epoch_1
 
 #: float64 loops against vectorised float64 code: a few dozen operations per value.
 ATOL = 1e-12
@@ -153,13 +153,13 @@ class _Rollout:
         self.v, self.v_next = rng.normal(size=x.shape), rng.normal(size=x.shape)
         self.rc = rng.uniform(-0.3, 1.3, x.shape) if with_rc else None
         self.rc_next = rng.uniform(-0.3, 1.3, x.shape) if with_rc else None
+        add_rollout_tensors(self, x.shape)
 
 
 def _agent(**fields) -> Agent:
     base = resolve(Config())
     fpo = dataclasses.replace(base.fpo, **fields)
-    return Agent(3, 1, Config(run=base.run, ppo=base.ppo, lagrange=base.lagrange, fpo=fpo),
-                 torch.Generator().manual_seed(0))
+    return Agent(3, 1, dataclasses.replace(base, fpo=fpo), torch.Generator().manual_seed(0))
 
 
 def _std(x):
@@ -176,10 +176,12 @@ def test_agent_advantage_per_switch_by_loop(switch):
               "all": {name: r for name, (_, r) in VARIANT_SWITCHES.items()}}[switch]
     agent = _agent(beta_init=0.7, **fields)
     fpo, gamma = agent.cfg.fpo, agent.cfg.ppo.cost_gamma
-    if agent.lam_out is not None:
-        agent.lam_out.load_state_dict({"value": 0.4, "opt": agent.lam_out.opt.state_dict()})
-    ro = _Rollout(11, with_rc=agent.rc is not None)
-    a = agent.advantages(ro)
+    lam_out = agent.algorithm.lam_out
+    if lam_out.value is not None:
+        lam_out.load_state_dict({"value": 0.4, "opt": lam_out.opt.state_dict()})
+    has_rc = hasattr(agent, "recovery_critic")
+    ro = _Rollout(11, with_rc=has_rc)
+    a = agent.epoch_batch(ro)
     # Independent pieces: the loop of the release's buffer (linear F) or Eq. (15) as it is.
     if fpo.f_output == "linear":
         f_st, adv_f = _loop_targets(ro.f, ro.f_next, ro.cost, ro.terminated, ro.truncated, gamma, 0.95,
@@ -191,9 +193,9 @@ def test_agent_advantage_per_switch_by_loop(switch):
     np.testing.assert_allclose(a.f, f_st, rtol=0, atol=ATOL)
     np.testing.assert_allclose(a.adv_f, adv_f, rtol=0, atol=1e-10)
     adv_r_n, adv_f_n = _std(a.adv_r), _std(adv_f)
-    eps, beta = fpo.eps, agent.beta
-    lam = agent.lam_out.value if agent.lam_out is not None else None
-    if agent.rc is not None:
+    eps, beta = fpo.eps, agent.algorithm.beta.optimizer.value
+    lam = lam_out.value
+    if has_rc:
         _, adv_rc = _loop_targets(ro.rc, ro.rc_next, ro.cost, ro.terminated, ro.truncated, gamma, 0.95,
                                   "recovery")
         adv_rc = adv_rc.reshape(-1)
@@ -209,7 +211,7 @@ def test_agent_advantage_per_switch_by_loop(switch):
             f_region, inside = f_st[i], f_st[i] <= eps
         alpha = (1 - min(max(f_region, 0.0), eps) / eps) ** beta if f_region < eps else 0.0
         w = alpha if lam is None else alpha + (1 - alpha) / (1 + lam)
-        if agent.rc is not None and c[i] > 0:
+        if has_rc and c[i] > 0:
             expected[i] = adv_rc[i]
         elif inside:
             expected[i] = w * adv_r_n[i] - (1 - w) * adv_f_n[i]
@@ -220,7 +222,8 @@ def test_agent_advantage_per_switch_by_loop(switch):
     idx = np.arange(c.size)
     np.testing.assert_allclose(agent.policy_advantage(a, idx), expected, rtol=0, atol=1e-9)
     if switch == "all":  # the agent's mix is core.released_advantage, then standardised
-        raw = core.released_advantage(a.adv_r_n, a.adv_f_n, a.adv_rc_n, a.f_mask, a.violating, eps, beta, lam)
+        raw = core.released_advantage(a.adv_r_n, a.adv_f_n, a.adv_rec_n, a.f_weight, a.violating, eps, beta,
+                                      lam)
         np.testing.assert_array_equal(agent.policy_advantage(a, idx), _std(raw))
 
 
@@ -228,7 +231,7 @@ def test_multiplier_adam_steps_and_projection():
     """OmniSafe's Lagrange: Adam on -lam * J, then lam >= 0. The first Adam step moves by
     lr * J / (|J| + 1e-8) (bias-corrected moments), a second with J = 0 by momentum alone."""
     agent = _agent(lam_out=True, lam_out_init=0.001, lam_out_lr=0.35)
-    m = agent.lam_out
+    m = agent.algorithm.lam_out
     m.step(0.2)
     assert m.value == pytest.approx(0.001 + 0.35 * 0.2 / (0.2 + 1e-8), abs=1e-15)
     v1 = m.value
@@ -236,7 +239,7 @@ def test_multiplier_adam_steps_and_projection():
     m2 = 0.9 * 0.1 * 0.2 / (1 - 0.9**2)
     s2 = 0.999 * 0.001 * 0.2**2 / (1 - 0.999**2)
     assert m.value == pytest.approx(v1 + 0.35 * m2 / (np.sqrt(s2) + 1e-8), abs=1e-15)
-    low = _agent(lam_out=True, lam_out_init=0.1, lam_out_lr=0.35).lam_out
+    low = _agent(lam_out=True, lam_out_init=0.1, lam_out_lr=0.35).algorithm.lam_out
     low.step(-5.0)  # a negative objective pushes lam down; the projection stops it at 0
     assert low.value == 0.0
 
@@ -255,7 +258,10 @@ def test_epoch_multiplier_steps_use_the_release_terms(monkeypatch, tmp_path):
     monkeypatch.setattr(core, "released_multiplier_terms", spy)
     assert main([*TINY, "--variant", "released", "--run-dir", str(tmp_path / "r")]) == 0
     rows = _rows(tmp_path / "r")
-    assert [s[:3] for s in seen] == [(200, 0.97, 0.1)] * 3
+    # beta's objective and lam_out's, each from a call on the same whole batch: two per epoch.
+    assert [s[:3] for s in seen] == [(200, 0.97, 0.1)] * 6
+    assert all(np.array_equal(seen[i][3], seen[i + 1][3]) for i in range(0, 6, 2))
+    seen = seen[::2]
     # Replay both multipliers' Adam steps from the recorded objectives.
     beta = torch.tensor(0.001, dtype=torch.float64, requires_grad=True)
     lam = torch.tensor(0.001, dtype=torch.float64, requires_grad=True)
@@ -288,7 +294,8 @@ def test_each_switch_trains_and_resumes_bit_identically(switch, tmp_path, monkey
     for key, tensor in a["model"].items():
         assert torch.equal(tensor, b["model"][key]), key
     if switch in ("recovery_critic", "standardize_recovery", "variant"):
-        assert any(k.startswith("rc.") for k in a["model"]) and a["opt_rc"] is not None
+        assert any(k.startswith("recovery_critic.") for k in a["model"])
+        assert a["opt_recovery_critic"] is not None
     if switch in ("lam_out", "variant"):
         assert a["lam_out"]["value"] == b["lam_out"]["value"]
 

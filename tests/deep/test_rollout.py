@@ -66,7 +66,7 @@ def test_collect_bootstraps_from_the_final_observation_and_keeps_the_final_cost(
             assert (ro.terminated[t, i], ro.truncated[t, i]) == (term, trunc)
             with torch.no_grad():
                 v_ref = float(agent.v(torch.as_tensor(obs_next, dtype=torch.float32)))
-                f_ref = float(agent.f(torch.as_tensor(obs_next, dtype=torch.float32)))
+                f_ref = float(agent.feasibility_critic(torch.as_tensor(obs_next, dtype=torch.float32)))
             # V(x_{t+1}) of the state the step really reached, also when the env was reset.
             assert abs(ro.v_next[t, i] - v_ref) <= VALUE_ATOL
             assert abs(ro.f_next[t, i] - f_ref) <= VALUE_ATOL

@@ -13,7 +13,7 @@ import torch
 
 from fpo_ref import core
 from fpo_ref.deep import train as train_mod
-from fpo_ref.deep.agent import Advantages, Agent
+from fpo_ref.deep.agent import Agent, EpochBatch, FeasibilityBatch
 from fpo_ref.deep.config import Config, ConfigError, RunConfig, build_parser, resolve
 from fpo_ref.deep.evaluate import main as evaluate_main
 from fpo_ref.deep.train import CSV_FIELDS, main
@@ -139,13 +139,13 @@ def _short_args(run_dir, total: int) -> list[str]:
 def test_beta_step_once_per_epoch_equals_eq14_on_the_whole_batch(tmp_path, monkeypatch):
     """With --beta-update epoch, Eq. (14) is applied once per epoch to all samples of the epoch."""
     calls = []
-    real = core.beta_step
+    real = core.beta_increment
 
-    def spy(beta, f, adv_f, ratio, gamma, eps, lr):
+    def spy(f, adv_f, ratio, gamma, eps):
         calls.append(np.asarray(f).size)
-        return real(beta, f, adv_f, ratio, gamma, eps, lr)
+        return real(f, adv_f, ratio, gamma, eps)
 
-    monkeypatch.setattr(core, "beta_step", spy)
+    monkeypatch.setattr(core, "beta_increment", spy)
     assert main([*TINY, "--beta-update", "epoch", "--run-dir", str(tmp_path / "b")]) == 0
     assert calls == [200, 200, 200]  # one call per epoch, over its 2 x 100 samples
 
@@ -252,14 +252,24 @@ def test_fpo_with_the_feasibility_terms_off_is_ppo():
     ppo = Agent(3, 1, resolve(Config(run=RunConfig(algo="ppo"))), gen)
     rng = np.random.default_rng(0)
     n = 64
-    a = Advantages(adv_r=rng.normal(size=n), adv_f=rng.normal(size=n), v=rng.normal(size=n),
-                   f=np.zeros(n), f_mask=np.zeros(n), adv_r_n=rng.normal(size=n),
-                   adv_f_n=rng.normal(size=n), feasible=np.ones(n, bool))
+    shared = dict(_no_rollout(n), adv_r=rng.normal(size=n), v=rng.normal(size=n), adv_r_n=rng.normal(size=n),
+                  violating=np.zeros(n, bool))
+    a = FeasibilityBatch(**shared, adv_f=rng.normal(size=n), f=np.zeros(n), f_weight=np.zeros(n),
+                         adv_f_n=rng.normal(size=n), feasible=np.ones(n, bool))
     idx = np.arange(n)
-    np.testing.assert_array_equal(fpo.policy_advantage(a, idx), ppo.policy_advantage(a, idx))
+    ppo_batch = EpochBatch(**shared)
+    np.testing.assert_array_equal(fpo.policy_advantage(a, idx), ppo.policy_advantage(ppo_batch, idx))
     # and where F > eps it is -A_F (sign-corrected, see docs/findings.md)
-    a.f = a.f_mask = np.full(n, 0.5)
+    a = dataclasses.replace(a, f=np.full(n, 0.5), f_weight=np.full(n, 0.5), feasible=np.zeros(n, bool))
     np.testing.assert_allclose(fpo.policy_advantage(a, idx), -a.adv_f_n, rtol=0, atol=1e-12)
+
+
+def _no_rollout(n: int) -> dict:
+    """The batch's rollout tensors for ``n`` samples of a 3-dimensional observation and 1 action, zeros
+    (for tests of the advantages alone)."""
+    zeros = torch.zeros((n, 1))
+    return {"obs": torch.zeros((n, 3)), "act": zeros, "logp_old": torch.zeros(n), "old_loc": zeros,
+            "old_scale": torch.ones((n, 1))}
 
 
 def test_config_errors_are_value_errors():
@@ -268,8 +278,7 @@ def test_config_errors_are_value_errors():
 
 def _fpo_agent(**fpo_fields) -> Agent:
     cfg = resolve(Config())
-    cfg = Config(run=cfg.run, ppo=cfg.ppo, lagrange=cfg.lagrange,
-                 fpo=dataclasses.replace(cfg.fpo, **fpo_fields))
+    cfg = dataclasses.replace(cfg, fpo=dataclasses.replace(cfg.fpo, **fpo_fields))
     return Agent(3, 1, cfg, torch.Generator().manual_seed(0))
 
 
@@ -284,15 +293,15 @@ def test_feasible_mask_target_uses_the_clipped_gae_target():
     gamma = agent.cfg.ppo.cost_gamma
     f = np.array([0.0, 0.05, 0.3, 0.0, 0.0])
     ro = _OneTruncatedStep(f, f_next=np.array([0.02, 0.15, 0.05, -0.1, 1.5]) / gamma)
-    a = agent.advantages(ro)
-    np.testing.assert_allclose(a.f_mask, [0.02, 0.15, 0.05, 0.0, 1.0], rtol=0, atol=1e-15)
+    a = agent.epoch_batch(ro)
+    np.testing.assert_allclose(a.f_weight, [0.02, 0.15, 0.05, 0.0, 1.0], rtol=0, atol=1e-15)
     np.testing.assert_array_equal(a.feasible, [True, False, True, True, False])
     alpha = np.array([0.8, 0.0, 0.5, 1.0, 0.0])
     idx = np.arange(f.size)
     expected = alpha * a.adv_r_n - (1 - alpha) * a.adv_f_n
     np.testing.assert_allclose(agent.policy_advantage(a, idx), expected, rtol=0, atol=1e-12)
     # The paper's mask (the default) decides on F_phi: only state 2 is outside.
-    default = _fpo_agent(eps=eps, beta_init=beta).advantages(ro)
+    default = _fpo_agent(eps=eps, beta_init=beta).epoch_batch(ro)
     np.testing.assert_array_equal(default.feasible, [True, True, False, True, True])
 
 
@@ -305,6 +314,15 @@ class _OneTruncatedStep:
         self.cost = self.r = self.v = self.v_next = np.zeros(shape)
         self.terminated = np.zeros(shape, bool)
         self.truncated = np.ones(shape, bool)
+        add_rollout_tensors(self, shape)
+
+
+def add_rollout_tensors(ro, shape: tuple[int, int], obs_dim: int = 3, act_dim: int = 1) -> None:
+    """Give a stand-in rollout of ``(T, n_envs)`` ``shape`` the observations, actions and Gaussian a
+    :class:`~fpo_ref.deep.rollout.Rollout` has (zeros, unit std), for tests of the advantages alone."""
+    ro.obs, ro.act = torch.zeros((*shape, obs_dim)), torch.zeros((*shape, act_dim))
+    ro.mu = torch.zeros((*shape, act_dim))
+    ro.std, ro.logp = torch.ones((*shape, act_dim)), torch.zeros(shape)
 
 
 def test_beta_optimizer_adam_takes_adam_steps():
@@ -317,17 +335,23 @@ def test_beta_optimizer_adam_takes_adam_steps():
     gamma = agent.cfg.ppo.cost_gamma
     g1 = 0.5 * (0.05 + 0.01 / (1 - gamma) - 0.1)  # the second sample is outside the region
     assert g1 > 0
-    agent.step_beta(f, adv_f, ratio)
-    assert agent.beta == pytest.approx(0.001 + lr * g1 / (g1 + 1e-8), rel=0, abs=1e-15)
-    beta1 = agent.beta
-    agent.step_beta(np.array([0.0]), np.array([0.0]), np.ones(1))  # g2 = 0: momentum carries on
+    beta = _step_beta(agent, f, adv_f, ratio)
+    assert beta == pytest.approx(0.001 + lr * g1 / (g1 + 1e-8), rel=0, abs=1e-15)
+    beta1 = beta
+    beta = _step_beta(agent, np.array([0.0]), np.array([0.0]), np.ones(1))  # g2 = 0: momentum carries on
     m2 = 0.9 * (0.1 * g1) / (1 - 0.9**2)
     v2 = 0.999 * (0.001 * g1**2) / (1 - 0.999**2)
-    assert agent.beta == pytest.approx(beta1 + lr * m2 / (np.sqrt(v2) + 1e-8), rel=0, abs=1e-15)
+    assert beta == pytest.approx(beta1 + lr * m2 / (np.sqrt(v2) + 1e-8), rel=0, abs=1e-15)
     # The plain step of Eq. (14) moves by lr * g instead.
     plain = _fpo_agent(beta_lr=lr, beta_init=0.001)
-    plain.step_beta(f, adv_f, ratio)
-    assert plain.beta == pytest.approx(0.001 + lr * g1, rel=0, abs=1e-15)
+    assert _step_beta(plain, f, adv_f, ratio) == pytest.approx(0.001 + lr * g1, rel=0, abs=1e-15)
+
+
+def _step_beta(agent: Agent, f: np.ndarray, adv_f: np.ndarray, ratio: np.ndarray) -> float:
+    """One step of FPO's beta updater on these samples (its objective, then its optimiser); the new beta."""
+    beta = agent.algorithm.beta
+    beta.optimizer.step(beta.objective(f, adv_f, ratio, f <= agent.cfg.fpo.eps))
+    return beta.optimizer.value
 
 
 @pytest.mark.parametrize("switch", [["--feasible-mask", "target"], ["--beta-optimizer", "adam"]])
