@@ -209,35 +209,9 @@ def feasibility_loss(pred: torch.Tensor, old: torch.Tensor, adv: torch.Tensor) -
 
 
 # ---- targets of the feasibility / cost critic ------------------------------------------------------
-def released_stored_values(x: np.ndarray, x_next: np.ndarray, c: np.ndarray, terminated: np.ndarray,
-                           truncated: np.ndarray, gamma_c: float, kind: str
-                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The release's stored critic values and bootstraps for ``cdf_gae``, ``(T, n_envs)`` arrays.
-
-    ``x``/``x_next`` are the raw critic outputs at ``x_t``/``x_{t+1}`` (final observation at a path
-    end). ``kind="feasibility"`` (``F_phi``, the CDF of ``c``): the stored value is 1 where
-    ``c_t = 1`` and ``clip(F, 0, gamma_c)`` elsewhere. ``kind="recovery"`` (``R_psi``, the CDF of
-    ``1 - c``): 1 where ``c_t = 0`` and ``clip(R, 0, gamma_c)`` elsewhere. Within a path the next
-    value is the next step's stored one; at a time-out or the epoch's end it is the critic at the
-    last observation clipped to ``[0, 1]``; after termination it is ``F = 0`` and ``R = 1``
-    (``fpo_adapter.py:60-64, 103-117``, ``fpo_buffer.py:92-95``).
-
-    Returns ``(x_t, x_next_t, terminated, truncated)`` for ``cdf_gae``: for the recovery critic a
-    termination is passed as a truncation with bootstrap 1, which is the release's ``R = 1``.
-    """
-    if kind not in ("feasibility", "recovery"):
-        raise ValueError(f"kind must be 'feasibility' or 'recovery', got {kind!r}")
-    violating = c > 0
-    forced = violating if kind == "feasibility" else ~violating
-    stored = np.where(forced, 1.0, np.clip(x, 0.0, gamma_c))
-    nxt = np.empty_like(stored)
-    nxt[:-1] = stored[1:]
-    end = terminated | truncated
-    end[-1] = True  # the epoch's end
-    nxt = np.where(end, np.clip(x_next, 0.0, 1.0), nxt)
-    if kind == "feasibility":
-        return stored, np.where(terminated, 0.0, nxt), terminated, truncated
-    return stored, np.where(terminated, 1.0, nxt), np.zeros_like(terminated), terminated | truncated
+#: The release's stored critic values and bootstraps (``fpo_adapter.py:60-64, 103-117``): the core
+#: function, which the whole-update conformance cases check against the release's own rollout code.
+released_stored_values = core.released_stored_values
 
 
 @dataclass(frozen=True)
