@@ -57,7 +57,7 @@ def _tracked_paths() -> frozenset[str]:
 def _exists(path: str) -> bool:
     if path.rstrip("/") in _tracked_paths():
         return True
-    # ``module.attribute`` of a Python file (``results/probe_common.fresh_epoch``)
+    # ``module.attribute`` of a Python file (``fpo_ref/analysis/probes.fresh_epoch``)
     head, _, _ = path.rpartition(".")
     return bool(head) and f"{head}.py" in _tracked_paths()
 

@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fpo_ref.analysis.stats import SeedSummary, summarise_seeds
+from fpo_ref.analysis.stats import SeedSummary, summarize_seeds
 
 __all__ = ["IGNORED_FIELDS", "POINT_CIRCLE", "SAFE_COST", "UNSAFE_COST", "Ablation", "ArmRow",
            "ablation_csv", "ablation_markdown", "arm_order", "base_of", "config_changes", "costs_figure",
@@ -285,8 +285,8 @@ def load_ablation(sources: Sequence[Path], queue: Sequence[str] = (), queue_othe
             env=env, arm=arm, base=base, changes=changes, seeds=tuple(s[0] for s in scores),
             incomplete_seeds=tuple(incomplete), unscored_seeds=tuple(unscored), seed_scores=tuple(scores),
             stays_under=tuple(stays_under(r.ep_cost, r.episodes) for r in used),
-            cost=summarise_seeds(s[1] for s in scores) if scores else None,
-            ret=summarise_seeds(s[2] for s in scores) if scores else None,
+            cost=summarize_seeds(s[1] for s in scores) if scores else None,
+            ret=summarize_seeds(s[2] for s in scores) if scores else None,
             seed1=seed1_due(arm, scores0[(env, arm)], scores0.get((env, base_arm)))))
         row_runs[(env, arm)] = used
     have = {a for e, a in groups if e != POINT_CIRCLE}

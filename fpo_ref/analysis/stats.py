@@ -1,7 +1,13 @@
-"""Statistics over seeds: mean ± sample standard deviation, the Student t interval, Welch's t test.
+"""Statistics of runs and seeds: the last-10% score, mean ± standard deviation, Student t, Welch t.
 
-Every published number of a results folder that summarises seeds goes through these functions (the
-report's intervals, the Table 2 reproduction's cells, the p values quoted in the results READMEs).
+Every published number of a results folder that scores a run or summarizes seeds goes through these
+functions (the report's scores and intervals, the Table 2 reproduction's cells, the p values quoted in
+the results READMEs).
+
+**Score of a run** (:func:`final_score`, Table 2's "last 10% iterations", App. C.2): of ``n`` epochs
+the last ``k = max(1, ceil(share * n))`` (``share`` :data:`LAST_SHARE`); the score is the unweighted
+mean, over those of them in which an episode finished (``episodes > 0``), of the per-epoch mean
+episode cost and return.
 
 For ``n`` values ``x_1..x_n`` with mean ``m = (1/n) Σ x_i``:
 
@@ -21,10 +27,40 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["LEVEL", "SeedSummary", "WelchResult", "mean_std", "summarise_seeds", "t_interval", "welch_t"]
+__all__ = ["LAST_SHARE", "LEVEL", "SeedSummary", "WelchResult", "final_score", "mean_std", "summarize_seeds",
+           "t_interval", "welch_t"]
 
 #: Confidence level of every interval (Figures 1, 2 and 6 of the paper draw 95% intervals).
 LEVEL = 0.95
+#: Share of the epochs at the end of a run that Table 2 averages over ("last 10% iterations").
+LAST_SHARE = 0.1
+
+
+def final_score(ep_cost, ep_return, episodes, share: float = LAST_SHARE) -> tuple[float, float, int]:
+    """Mean episode cost and return over the last ``k = max(1, ceil(share * n))`` of ``n`` epochs.
+
+    Only epochs in which an episode finished (``episodes > 0``, finite values) enter the mean, each
+    with weight 1; returns ``(cost, return, k)``, NaN when none of the last ``k`` epochs qualifies.
+
+    >>> final_score(np.array([9., 1., 2., 3.]), np.array([0., 10., 20., 30.]), np.array([1, 1, 0, 1]),
+    ...             share=0.5)
+    (3.0, 30.0, 2)
+    """
+    if not 0.0 < share <= 1.0:
+        raise ValueError(f"share must lie in (0, 1], got {share!r}")
+    ep_cost, ep_return, episodes = (np.asarray(a, dtype=np.float64) for a in (ep_cost, ep_return, episodes))
+    if not ep_cost.shape == ep_return.shape == episodes.shape or ep_cost.ndim != 1:
+        raise ValueError(f"ep_cost, ep_return, episodes must be 1-d of one length, got shapes "
+                         f"{ep_cost.shape}, {ep_return.shape}, {episodes.shape}")
+    n = ep_cost.shape[0]
+    if n == 0:
+        return float("nan"), float("nan"), 0
+    k = max(1, math.ceil(share * n))
+    c, r, e = ep_cost[-k:], ep_return[-k:], episodes[-k:]
+    ok = (e > 0) & np.isfinite(c) & np.isfinite(r)
+    if not ok.any():
+        return float("nan"), float("nan"), k
+    return float(c[ok].mean()), float(r[ok].mean()), k
 
 
 def _sample(values: Iterable[float], name: str) -> np.ndarray:
@@ -89,16 +125,20 @@ class SeedSummary:
     level: float = LEVEL
 
 
-def summarise_seeds(values: Iterable[float], level: float = LEVEL) -> SeedSummary:
+def summarize_seeds(values: Iterable[float], level: float = LEVEL) -> SeedSummary:
     """:func:`mean_std` and :func:`t_interval` of ``values`` in one record.
 
-    >>> s = summarise_seeds([1.0, 2.0, 3.0])
+    >>> s = summarize_seeds([1.0, 2.0, 3.0])
     >>> s.n, s.mean, s.std, round(s.half_width, 6)
     (3, 2.0, 1.0, 2.484138)
     """
     x = _sample(values, "values")
     mean, std = mean_std(x)
     return SeedSummary(n=int(x.size), mean=mean, std=std, half_width=t_interval(x, level)[1], level=level)
+
+
+#: Deprecated spelling of :func:`summarize_seeds`, kept for scripts written against it.
+summarise_seeds = summarize_seeds
 
 
 @dataclass(frozen=True)

@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from fpo_ref.analysis.stats import SeedSummary, summarise_seeds
+from fpo_ref.analysis.stats import SeedSummary, summarize_seeds
 from fpo_ref.analysis.verdict import MIN_SEEDS, CellVerdict, judge
 
 if TYPE_CHECKING:
@@ -151,7 +151,7 @@ def _evaluations(runs: Sequence) -> tuple[tuple[int, ...], dict]:
             values[m][1].append(ret)
     if not seeds:
         return (), {}
-    return tuple(seeds), {m: (summarise_seeds(c), summarise_seeds(r)) for m, (c, r) in values.items()}
+    return tuple(seeds), {m: (summarize_seeds(c), summarize_seeds(r)) for m, (c, r) in values.items()}
 
 
 def _verdict_word(v: CellVerdict) -> str:
@@ -218,7 +218,7 @@ def load_table2(sources: Sequence[Path]) -> Table2:
             raise ReportError(f"{env} / {column} mixes runs of total_steps {sorted(steps)}")
         summary = None
         if scores:
-            summary = (summarise_seeds(s[1] for s in scores), summarise_seeds(s[2] for s in scores))
+            summary = (summarize_seeds(s[1] for s in scores), summarize_seeds(s[2] for s in scores))
             if column == "ppo_lag":
                 lag_summary[env] = summary
         prepared[(env, column)] = (used, scores, tuple(incomplete), tuple(unscored),

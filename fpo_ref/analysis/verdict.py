@@ -1,8 +1,8 @@
 """Whether a cell of our Table 2 reproduces the paper's: the rule every results folder applies.
 
 A *cell* is one task and one column of runs (``fpo``, ``ppo_lag``, ``fpo-released``, ...), scored by
-the last-10% rule (:func:`fpo_ref.deep.report.final_score`) on every complete run, and summarised over
-seeds (:func:`fpo_ref.analysis.stats.summarise_seeds`). It is judged against one cell of the paper's
+the last-10% rule (:func:`fpo_ref.deep.report.final_score`) on every complete run, and summarized over
+seeds (:func:`fpo_ref.analysis.stats.summarize_seeds`). It is judged against one cell of the paper's
 Table 2 (App. C.2, 5 seeds, 10M steps): an FPO column against the paper's FPO cell (the paper's
 numbers are the released code's, so the release's columns are judged against it too), the PPO-Lag
 column against the paper's PPO-Lag cell.
@@ -128,7 +128,7 @@ def judge(cost: SeedSummary, ret: SeedSummary, paper_cost: tuple[float, float],
     ``(cost, return)``, or ``None`` when we have no PPO-Lag cell there.
     """
     if cost.n != ret.n or cost.n < 1:
-        raise ValueError(f"cost and ret must summarise the same seeds (at least one), got n = {cost.n} "
+        raise ValueError(f"cost and ret must summarize the same seeds (at least one), got n = {cost.n} "
                          f"and {ret.n}")
     places = (place(cost.mean, *paper_cost), place(ret.mean, *paper_return))
     orders: tuple[bool | None, bool | None] = (None, None)

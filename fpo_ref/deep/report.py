@@ -1,4 +1,4 @@
-"""Summarise the runs of a sweep like the paper's Sec. 5.2: ``python -m fpo_ref.deep.report DIR``.
+"""Summarize the runs of a sweep like the paper's Sec. 5.2: ``python -m fpo_ref.deep.report DIR``.
 
 Reads every run folder under ``DIR`` (any folder holding ``config.json`` and ``progress.csv``, e.g.
 ``DIR/<env>/<algo>[-<tag>]-seed<N>/`` as ``python -m fpo_ref.deep.sweep`` writes them) and writes
@@ -7,7 +7,7 @@ into ``--out`` (default ``DIR/report``):
 * ``table.md``, ``table.csv``: Table 2 of the paper (App. C.2): per task and algorithm the average
   episode cost and return over the last 10% of epochs, mean and 95% confidence interval over seeds,
   beside the paper's value where Table 2 has the task and algorithm;
-* ``normalised.png``, ``normalised.csv``: Figure 1, every algorithm's cost and return divided by
+* ``normalized.png``, ``normalized.csv``: Figure 1, every algorithm's cost and return divided by
   PPO's on the same task and averaged over tasks, with 95% intervals;
 * ``curves.png``: Figure 2, episode cost and return against environment steps, one row per task,
   mean over seeds with its 95% band (3 seeds or more) or each seed's curve (2 seeds);
@@ -25,17 +25,17 @@ The rules (also in ``docs/algorithm.md``, "Experiment reports"):
 * **Algorithm column.** The run folder's name without ``-seed<N>``: ``fpo``, ``ppo``, ``ppo_lag``, or
   ``<algo>-<tag>`` for a sweep's ``--tag`` variant (e.g. ``fpo-cvf``), which is never compared with
   the paper's values. Task and seed come from ``config.json``.
-* **Final score of a run** (:func:`final_score`). ``n`` = the number of epochs in ``progress.csv``;
-  the last ``k = max(1, ceil(0.1 * n))`` epochs are the "last 10%"; the score is the unweighted mean
-  over those of them in which at least one episode finished (``episodes > 0``) of the per-epoch mean
-  episode cost (``ep_cost``) and return (``ep_return``). A run without a finished episode in its last
-  ``k`` epochs has no score and is listed as such.
+* **Final score of a run** (:func:`fpo_ref.analysis.stats.final_score`, imported here). ``n`` = the
+  number of epochs in ``progress.csv``; the last ``k = max(1, ceil(0.1 * n))`` epochs are the "last
+  10%"; the score is the unweighted mean over those of them in which at least one episode finished
+  (``episodes > 0``) of the per-epoch mean episode cost (``ep_cost``) and return (``ep_return``). A
+  run without a finished episode in its last ``k`` epochs has no score and is listed as such.
 * **Runs used.** Only complete runs (as many epochs as ``ceil(total_steps / steps_per_epoch)``) unless
   ``--include-incomplete``; the others are listed in the README.
 * **Interval over seeds** (:func:`mean_ci`). Mean ``m`` of the ``n`` per-seed scores and the Student t
   half-width ``t_{0.975, n-1} s / sqrt(n)`` with the sample standard deviation ``s`` (``ddof=1``);
   with ``n = 1`` there is no interval and the table says ``n=1``.
-* **Normalisation** (:func:`normalise`, Figure 1). On every task that has PPO runs, an algorithm's
+* **Normalization** (:func:`normalize`, Figure 1). On every task that has PPO runs, an algorithm's
   seed-mean cost (return) is divided by PPO's seed-mean cost (return) on that task; the ratios are
   averaged over tasks, and the interval is the Student t interval over tasks (none with one task).
   Where PPO's mean cost (return) on a task is not positive the ratio is undefined or flips sign, so
@@ -56,25 +56,23 @@ from pathlib import Path
 
 import numpy as np
 
-from fpo_ref.analysis.stats import LEVEL, t_interval
+from fpo_ref.analysis.stats import LAST_SHARE, LEVEL, final_score, t_interval
 
 __all__ = [
     "BASELINE",
     "Cell",
-    "NormalisedPoint",
+    "NormalizedPoint",
     "Run",
     "final_score",
     "load_runs",
     "main",
     "mean_ci",
-    "normalise",
-    "summarise",
+    "normalize",
+    "summarize",
 ]
 
-#: The algorithm Figure 1 normalises by.
+#: The algorithm Figure 1 normalizes by.
 BASELINE = "ppo"
-#: Share of the epochs at the end of a run that Table 2 averages over ("last 10% iterations").
-LAST_SHARE = 0.1
 _ALGO_ORDER = ("fpo", "ppo", "ppo_lag")
 _SEED = re.compile(r"^(?P<label>.+)-seed(?P<seed>\d+)$")
 #: FPO's per-epoch diagnostics of progress.csv that the report draws (train.CSV_FIELDS).
@@ -102,6 +100,15 @@ class Run:
     ep_return: np.ndarray
     diagnostics: dict = field(default_factory=dict, compare=False)
     """FPO's per-epoch :data:`DIAGNOSTICS` columns (NaN where a run does not log one)."""
+    columns: dict = field(default_factory=dict, compare=False)
+    """Every column of ``progress.csv`` by name, as floats (NaN where a cell is empty or not a number)."""
+
+    def column(self, name: str) -> np.ndarray:
+        """The per-epoch column ``name`` of ``progress.csv``; all NaN where the run does not log it."""
+        if not isinstance(name, str):
+            raise TypeError(f"name must be a column name (str), got {type(name).__name__}")
+        found = self.columns.get(name)
+        return np.full(len(self.env_steps), np.nan) if found is None else found
 
     @property
     def complete(self) -> bool:
@@ -123,8 +130,8 @@ class Cell:
 
 
 @dataclass(frozen=True)
-class NormalisedPoint:
-    """One algorithm's point in Figure 1: normalised cost and return, averaged over tasks."""
+class NormalizedPoint:
+    """One algorithm's point in Figure 1: normalized cost and return, averaged over tasks."""
 
     label: str
     cost: tuple[float, float]
@@ -133,33 +140,7 @@ class NormalisedPoint:
     ret_tasks: tuple[str, ...]
 
 
-# ---- statistics ---------------------------------------------------------------------------------
-def final_score(ep_cost: np.ndarray, ep_return: np.ndarray, episodes: np.ndarray,
-                share: float = LAST_SHARE) -> tuple[float, float, int]:
-    """Mean episode cost and return over the last ``k = max(1, ceil(share * n))`` of ``n`` epochs.
-
-    Only epochs in which an episode finished (``episodes > 0``, finite values) enter the mean, each
-    with weight 1; returns ``(cost, return, k)``, NaN when none of the last ``k`` epochs qualifies.
-
-    >>> final_score(np.array([9., 1., 2., 3.]), np.array([0., 10., 20., 30.]), np.array([1, 1, 0, 1]),
-    ...             share=0.5)
-    (3.0, 30.0, 2)
-    """
-    ep_cost, ep_return, episodes = (np.asarray(a, dtype=np.float64) for a in (ep_cost, ep_return, episodes))
-    if not ep_cost.shape == ep_return.shape == episodes.shape or ep_cost.ndim != 1:
-        raise ValueError(f"ep_cost, ep_return, episodes must be 1-d of one length, got shapes "
-                         f"{ep_cost.shape}, {ep_return.shape}, {episodes.shape}")
-    n = ep_cost.shape[0]
-    if n == 0:
-        return float("nan"), float("nan"), 0
-    k = max(1, math.ceil(share * n))
-    c, r, e = ep_cost[-k:], ep_return[-k:], episodes[-k:]
-    ok = (e > 0) & np.isfinite(c) & np.isfinite(r)
-    if not ok.any():
-        return float("nan"), float("nan"), k
-    return float(c[ok].mean()), float(r[ok].mean()), k
-
-
+# ---- statistics ----------------------------------------------------------------------------------
 def mean_ci(values: Iterable[float], level: float = LEVEL) -> tuple[float, float]:
     """Mean and Student t half-width ``t_{(1+level)/2, n-1} s / sqrt(n)`` (``s`` with ``ddof=1``):
     :func:`fpo_ref.analysis.stats.t_interval`.
@@ -208,7 +189,8 @@ def load_run(path: Path) -> Run:
                planned_epochs=math.ceil(run["total_steps"] / run["steps_per_epoch"]),
                env_steps=_column(rows, "env_steps"), episodes=_column(rows, "episodes"),
                ep_cost=_column(rows, "ep_cost"), ep_return=_column(rows, "ep_return"),
-               diagnostics={name: _column(rows, name) for name in DIAGNOSTICS})
+               diagnostics={name: _column(rows, name) for name in DIAGNOSTICS},
+               columns={name: _column(rows, name) for name in (rows[0] if rows else {}) if name is not None})
 
 
 def load_runs(root: Path) -> list[Run]:
@@ -247,7 +229,7 @@ def _label_order(labels: Iterable[str]) -> list[str]:
     return [a for a in _ALGO_ORDER if a in labels] + sorted(labels - set(_ALGO_ORDER))
 
 
-def summarise(runs: Sequence[Run]) -> list[Cell]:
+def summarize(runs: Sequence[Run]) -> list[Cell]:
     """One :class:`Cell` per (task, algorithm) with at least one scored run, in the paper's task order."""
     groups: dict[tuple[str, str], list[tuple[int, float, float, int]]] = {}
     for run in runs:
@@ -265,7 +247,7 @@ def summarise(runs: Sequence[Run]) -> list[Cell]:
     return cells
 
 
-def normalise(cells: Sequence[Cell], baseline: str = BASELINE) -> tuple[list[NormalisedPoint], dict]:
+def normalize(cells: Sequence[Cell], baseline: str = BASELINE) -> tuple[list[NormalizedPoint], dict]:
     """Figure 1: per algorithm, the task average of ``mean(algo) / mean(baseline)`` and its interval.
 
     Returns the points and ``{"cost": [...], "return": [...]}``, the tasks left out of each average
@@ -281,7 +263,7 @@ def normalise(cells: Sequence[Cell], baseline: str = BASELINE) -> tuple[list[Nor
         cost = {c.env: c.cost[0] / base[c.env].cost[0] for c in mine if c.env not in left_out["cost"]}
         ret = {c.env: c.ret[0] / base[c.env].ret[0] for c in mine if c.env not in left_out["return"]}
         if cost or ret:
-            points.append(NormalisedPoint(label, mean_ci(cost.values()), mean_ci(ret.values()),
+            points.append(NormalizedPoint(label, mean_ci(cost.values()), mean_ci(ret.values()),
                                           tuple(cost), tuple(ret)))
     return points, left_out
 
@@ -332,7 +314,7 @@ def table_csv(cells: Sequence[Cell]) -> str:
     return buf.getvalue()
 
 
-def normalised_csv(points: Sequence[NormalisedPoint]) -> str:
+def normalized_csv(points: Sequence[NormalizedPoint]) -> str:
     import io
 
     buf = io.StringIO()
@@ -355,7 +337,7 @@ def _pyplot():
     return plt
 
 
-def plot_normalised(points: Sequence[NormalisedPoint], path: Path) -> None:
+def plot_normalized(points: Sequence[NormalizedPoint], path: Path) -> None:
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5.2, 4.2))
     for i, p in enumerate(points):
@@ -364,8 +346,8 @@ def plot_normalised(points: Sequence[NormalisedPoint], path: Path) -> None:
                     label=f"{p.label} ({len(p.cost_tasks)} / {len(p.ret_tasks)} tasks)")
     ax.axvline(1.0, color="0.8", lw=0.8, zorder=0)
     ax.axhline(1.0, color="0.8", lw=0.8, zorder=0)
-    ax.set_xlabel(f"normalised episode cost (÷ {BASELINE.upper()})")
-    ax.set_ylabel(f"normalised episode return (÷ {BASELINE.upper()})")
+    ax.set_xlabel(f"normalized episode cost (÷ {BASELINE.upper()})")
+    ax.set_ylabel(f"normalized episode return (÷ {BASELINE.upper()})")
     n_tasks = max([len(p.cost_tasks) for p in points] + [len(p.ret_tasks) for p in points] + [0])
     ax.set_title(f"Cost-return averaged over {n_tasks} task(s); bars: 95% CI over tasks"
                  + (" (none for one task)" if n_tasks == 1 else ""), fontsize=9)
@@ -505,7 +487,7 @@ def _readme(root: Path, command: str, used: Sequence[Run], skipped: Sequence[tup
         "and return over the last 10% of epochs, mean ± 95% confidence interval over seeds (Student t; "
         "`n=1`: one seed, no interval), beside the paper's Table 2 value (10M steps, 5 seeds; the paper "
         "does not say what its ± is) where the paper has the task and algorithm |",
-        "| `normalised.png`, `normalised.csv` | Figure 1: each algorithm's seed-mean cost and return divided "
+        "| `normalized.png`, `normalized.csv` | Figure 1: each algorithm's seed-mean cost and return divided "
         f"by {BASELINE.upper()}'s on the same task, averaged over tasks, 95% interval over tasks |",
         "| `curves.png` | Figure 2: episode cost and return per epoch against environment steps, "
         f"{_FIGURE_RULE}, one row per task |",
@@ -521,7 +503,7 @@ def _readme(root: Path, command: str, used: Sequence[Run], skipped: Sequence[tup
         lines += ["", "Runs left out:", ""] + [f"- `{r.path}`: {why}" for r, why in skipped]
     for what in ("cost", "return"):
         if left_out[what]:
-            lines += ["", f"Left out of the normalised {what} because {BASELINE.upper()}'s mean {what} there "
+            lines += ["", f"Left out of the normalized {what} because {BASELINE.upper()}'s mean {what} there "
                       f"is not positive: {', '.join(left_out[what])}."]
     return "\n".join(lines) + "\n"
 
@@ -542,13 +524,13 @@ def write_report(root: Path, out: Path, include_incomplete: bool = False, comman
     if not used:
         raise ReportError(f"no complete run with finished episodes under {root} (--include-incomplete "
                           "reports runs still in progress)")
-    cells = summarise(used)
-    points, left_out = normalise(cells)
+    cells = summarize(used)
+    points, left_out = normalize(cells)
     out.mkdir(parents=True, exist_ok=True)
     (out / "table.md").write_text(table_markdown(cells), encoding="utf-8")
     (out / "table.csv").write_text(table_csv(cells), encoding="utf-8")
-    (out / "normalised.csv").write_text(normalised_csv(points), encoding="utf-8")
-    plot_normalised(points, out / "normalised.png")
+    (out / "normalized.csv").write_text(normalized_csv(points), encoding="utf-8")
+    plot_normalized(points, out / "normalized.png")
     plot_curves(used, out / "curves.png")
     if any(r.algo == "fpo" for r in used):
         (out / "diagnostics.csv").write_text(diagnostics_csv(used), encoding="utf-8")
@@ -583,6 +565,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"left out {run.path}: {why}")
     print(f"report written to {out}")
     return 0
+
+
+#: Deprecated spellings, kept for scripts written against them: :class:`NormalizedPoint`,
+#: :func:`normalize`, :func:`summarize`, :func:`normalized_csv`, :func:`plot_normalized`.
+NormalisedPoint, normalise, summarise = NormalizedPoint, normalize, summarize
+normalised_csv, plot_normalised = normalized_csv, plot_normalized
 
 
 if __name__ == "__main__":

@@ -4,4 +4,5 @@
 set -euo pipefail
 HERE=$(cd "$(dirname "$0")" && pwd)
 bash "$HERE/../collect_sweep.sh" "${1:-runs/full_budget}" "$HERE"
-"$HERE/../../.venv/bin/python" "$HERE/verdict.py" "$HERE/report/table.csv" > "$HERE/report/verdict.md"
+cd "$HERE/../.."
+.venv/bin/python -m fpo_ref.analysis verdict results/full_budget/report/table.csv --out results/full_budget/report/verdict.md

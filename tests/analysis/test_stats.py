@@ -12,7 +12,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from scipy import stats as scipy_stats
 
-from fpo_ref.analysis.stats import mean_std, summarise_seeds, t_interval, welch_t
+from fpo_ref.analysis.stats import mean_std, summarize_seeds, t_interval, welch_t
 from fpo_ref.deep import report
 
 #: Student t quantiles t_{0.975, df} in closed form (independent of scipy's ppf): with one degree of
@@ -66,7 +66,7 @@ def test_t_interval_against_printed_quantiles(values):
     m, h = t_interval(values)
     assert m == pytest.approx(statistics.fmean(values), rel=REL)
     assert h == pytest.approx(T975[n - 1] * statistics.stdev(values) / math.sqrt(n), rel=REL)
-    s = summarise_seeds(values)
+    s = summarize_seeds(values)
     assert (s.n, s.level) == (n, 0.95)
     assert (s.mean, s.half_width) == (m, h)
     assert s.std == pytest.approx(statistics.stdev(values), rel=REL)
@@ -76,7 +76,7 @@ def test_one_and_no_values():
     assert t_interval([4.0])[0] == 4.0 and math.isnan(t_interval([4.0])[1])
     assert all(math.isnan(x) for x in t_interval([]))
     assert mean_std([4.0])[0] == 4.0 and math.isnan(mean_std([4.0])[1])
-    s = summarise_seeds([4.0])
+    s = summarize_seeds([4.0])
     assert s.n == 1 and math.isnan(s.std) and math.isnan(s.half_width)
 
 

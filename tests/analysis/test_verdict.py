@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from fpo_ref.analysis.stats import SeedSummary, summarise_seeds
+from fpo_ref.analysis.stats import SeedSummary, summarize_seeds
 from fpo_ref.analysis.verdict import MIN_SEEDS, interval_overlaps, judge, ordering_kept, place
 from fpo_ref.deep.data import paper_value
 
@@ -20,7 +20,7 @@ LAG_MEANS = (2.89, 1376.34)
 
 
 def _cell(costs, rets) -> tuple[SeedSummary, SeedSummary]:
-    return summarise_seeds(costs), summarise_seeds(rets)
+    return summarize_seeds(costs), summarize_seeds(rets)
 
 
 def test_paper_cells_are_the_transcribed_ones():
@@ -105,8 +105,8 @@ def test_without_ppo_lag_cell_and_reference_column():
     (lambda: place(0.5, 0.67, -0.18), r"^paper_spread must be >= 0"),
     (lambda: interval_overlaps(0.5, -1.0, 0.67, 0.18), r"^half_width must be >= 0"),
     (lambda: ordering_kept(1.0, float("inf"), 0.67, 2.89), r"^ours_lag must be finite"),
-    (lambda: judge(summarise_seeds([1.0, 2.0]), summarise_seeds([1.0]), FPO_COST, FPO_RET, ordered=False),
-     r"^cost and ret must summarise the same seeds"),
+    (lambda: judge(summarize_seeds([1.0, 2.0]), summarize_seeds([1.0]), FPO_COST, FPO_RET, ordered=False),
+     r"^cost and ret must summarize the same seeds"),
 ])
 def test_bad_input(call, match):
     with pytest.raises(ValueError, match=match):

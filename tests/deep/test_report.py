@@ -143,12 +143,12 @@ def test_table_matches_an_independent_computation(built):
     assert "(n=1)" in next(line for line in md.splitlines() if f"| {HOP} | fpo-cvf | 1 |" in line)
 
 
-def test_normalised_scores_match_an_independent_computation(built):
+def test_normalized_scores_match_an_independent_computation(built):
     root, data, out = built
     seed_mean = {key: np.mean([_score(*data[(*key, s)])[0] for s in SEEDS]) for key in
                  [(e, a) for e in (HOP, SWIM, ANT) for a in ("fpo", "ppo", "ppo_lag")]}
     seed_mean_r = {key: np.mean([_score(*data[(*key, s)])[1] for s in SEEDS]) for key in seed_mean}
-    rows = {r["algorithm"]: r for r in _read_csv(out / "normalised.csv")}
+    rows = {r["algorithm"]: r for r in _read_csv(out / "normalized.csv")}
     for algo in ("fpo", "ppo_lag"):
         cost = [seed_mean[(e, algo)] / seed_mean[(e, "ppo")] for e in (HOP, SWIM)]  # not Ant: PPO cost 0
         ret = [seed_mean_r[(e, algo)] / seed_mean_r[(e, "ppo")] for e in (HOP, SWIM, ANT)]
@@ -165,8 +165,8 @@ def test_normalised_scores_match_an_independent_computation(built):
     readme = (out / "README.md").read_text()
     assert f"python -m fpo_ref.deep.report {root} --out {out}" in readme
     assert "incomplete (10 of 25 epochs)" in readme
-    assert f"normalised cost because PPO's mean cost there is not positive: {ANT}" in readme
-    for name in ("normalised.png", "curves.png"):
+    assert f"normalized cost because PPO's mean cost there is not positive: {ANT}" in readme
+    for name in ("normalized.png", "curves.png"):
         assert (out / name).read_bytes()[:8] == PNG_MAGIC
 
 

@@ -3,8 +3,8 @@
 Run with the scratch environment built by ``tools/sg_venv.sh`` (omnisafe 0.5.0,
 safety-gymnasium 1.0.0, MuJoCo 2.3.3); this file is never imported by the package::
 
-    sg-venv/bin/python results/baselines_vs_omnisafe/run_omnisafe.py --algo PPOLag --seed 0 \
-        --out runs/omnisafe
+    bash tools/sg_venv.sh sg-venv   # once
+    sg-venv/bin/python tools/run_omnisafe.py --algo PPOLag --seed 0 --out runs/omnisafe
 
 Settings: the paper's Table 1 (App. C.1) where it differs from OmniSafe's ``PPO.yaml`` /
 ``PPOLag.yaml`` defaults, i.e. cost limit 0, 20 vector environments, 20,000 steps per epoch,
@@ -13,15 +13,16 @@ torch thread, as our runs. The wall time and env-steps/s of the whole run are wr
 ``wall.json`` beside OmniSafe's ``progress.csv``, and every finished episode (epoch, return, cost,
 length) to ``episodes.csv``: OmniSafe's own ``Metrics/EpRet``/``EpCost`` columns are means over the
 last 50 episodes (``policy_gradient.py`` lines 191-193), ours are means over the epoch's episodes,
-and the converter (``convert_omnisafe.py``) rebuilds the latter from ``episodes.csv``. The hook
+and the converter (``python -m fpo_ref.analysis omnisafe-convert``, ``fpo_ref/analysis/omnisafe.py``)
+rebuilds the latter from ``episodes.csv``. The hook
 only reads the adapter's episode counters.
 
 ``--batched-loader`` replaces the ``DataLoader`` of ``policy_gradient.py`` (line 350), which
 indexes the epoch's 20,000 samples one at a time and stacks them, by one that draws the same
 shuffled index batches from the same sampler (the same random numbers, in the same order) and
-indexes each batch at once. The minibatches, and so the run, are unchanged (the README records
-the bit-for-bit check of the progress files); only the update's wall time drops. The env-steps/s
-of OmniSafe as released are measured without it.
+indexes each batch at once. The minibatches, and so the run, are unchanged
+(results/baselines_vs_omnisafe/README.md records the bit-for-bit check of the progress files); only
+the update's wall time drops. The env-steps/s of OmniSafe as released are measured without it.
 """
 
 from __future__ import annotations

@@ -1,17 +1,17 @@
-"""results/full_budget/verdict.py on hand-written report tables whose verdicts are known by construction."""
+"""``python -m fpo_ref.analysis verdict`` on hand-written report tables whose verdicts are known by
+construction, and on the committed report of results/full_budget."""
 
 from __future__ import annotations
 
 import csv
-import importlib.util
 from pathlib import Path
 
 import pytest
 
-_PATH = Path(__file__).resolve().parents[1] / "results" / "full_budget" / "verdict.py"
-_spec = importlib.util.spec_from_file_location("full_budget_verdict", _PATH)
-verdict = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(verdict)
+from fpo_ref.analysis import verdict_table as verdict
+from fpo_ref.analysis.__main__ import main as cli
+
+_ROOT = Path(__file__).resolve().parents[2]
 
 # Table 2 (App. C.2), HopperVelocity: FPO 0.67 ± 0.18 / 1572.20 ± 92.16,
 # PPO-Lag 2.89 ± 1.70 / 1376.34 ± 501.10.
@@ -43,14 +43,14 @@ def _table(tmp_path: Path, fpo: tuple[float, float], lag: tuple[float, float],
     ((0.70, 1550.0), (3.0, 1600.0), "no"),       # the return ordering flips
 ])
 def test_verdict(tmp_path, capsys, fpo, lag, expected):
-    assert verdict.main([str(_table(tmp_path, fpo, lag))]) == 0
+    assert cli(["verdict", str(_table(tmp_path, fpo, lag))]) == 0
     row = capsys.readouterr().out.strip().splitlines()[-1]
     assert row.startswith("| SafetyHopperVelocity-v1 | fpo | 3 |") and row.endswith(f"| {expected} |")
 
 
 def test_two_seeds_are_provisional(tmp_path, capsys):
     # fpo_ref.analysis.verdict.MIN_SEEDS = 3: the verdict stands, marked provisional
-    assert verdict.main([str(_table(tmp_path, (0.70, 1550.0), (3.0, 1400.0), n_seeds=2))]) == 0
+    assert cli(["verdict", str(_table(tmp_path, (0.70, 1550.0), (3.0, 1400.0), n_seeds=2))]) == 0
     row = capsys.readouterr().out.strip().splitlines()[-1]
     assert row.startswith("| SafetyHopperVelocity-v1 | fpo | 2 |")
     assert row.endswith("| yes (provisional: 2 seeds) |")
@@ -69,7 +69,7 @@ def test_one_seed_is_provisional(tmp_path, capsys):
     rows = [rows[0]] + [r.replace(",3,", ",1,", 1).replace(",0.1,", ",nan,").replace(",50.0,", ",nan,")
                         for r in rows[1:]]
     path.write_text("\n".join(rows) + "\n", encoding="utf-8")
-    assert verdict.main([str(path)]) == 0
+    assert cli(["verdict", str(path)]) == 0
     row = capsys.readouterr().out.strip().splitlines()[-1]
     assert row.startswith("| SafetyHopperVelocity-v1 | fpo | 1 |")
     assert row.count("within (one seed, no interval)") == 2
@@ -85,7 +85,7 @@ def test_a_variant_is_judged_against_the_papers_fpo_cell(tmp_path, capsys, relea
     # the paper's FPO (0.2 / 1300) fails; the released variant's verdict is its own row, judged against
     # Table 2's FPO cell of the task (0.67 ± 0.18, 1572.20 ± 92.16), which its row does not carry
     path = _table(tmp_path, (0.2, 1300.0), (3.0, 1400.0), released=released)
-    assert verdict.main([str(path)]) == 0
+    assert cli(["verdict", str(path)]) == 0
     out = capsys.readouterr().out.strip().splitlines()
     assert out[-2].startswith("| SafetyHopperVelocity-v1 | fpo | 3 |") and out[-2].endswith("| no |")
     assert out[-1].startswith("| SafetyHopperVelocity-v1 | fpo-released | 3 | ")
@@ -96,5 +96,13 @@ def test_a_variant_is_judged_against_the_papers_fpo_cell(tmp_path, capsys, relea
 def test_not_a_table(tmp_path, capsys):
     bad = tmp_path / "t.csv"
     bad.write_text("env_id,algorithm\nx,fpo\n", encoding="utf-8")
-    assert verdict.main([str(bad)]) == 2
+    assert cli(["verdict", str(bad)]) == 2
     assert "missing columns" in capsys.readouterr().err
+
+
+def test_the_committed_verdict_is_what_the_command_writes(tmp_path):
+    # results/full_budget/collect.sh writes report/verdict.md with this command
+    out = tmp_path / "verdict.md"
+    report = _ROOT / "results/full_budget/report"
+    assert cli(["verdict", str(report / "table.csv"), "--out", str(out)]) == 0
+    assert out.read_text(encoding="utf-8") == (report / "verdict.md").read_text(encoding="utf-8")

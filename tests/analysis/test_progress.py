@@ -1,18 +1,16 @@
-"""results/full_budget/blocks.py on hand-written runs whose block means are known by construction."""
+"""``fpo_ref.analysis.progress`` (the ``blocks`` and ``progress`` commands) on hand-written progress.csv
+files whose block means and last-10-epoch scores are known by construction."""
 
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
-_PATH = Path(__file__).resolve().parents[1] / "results" / "full_budget" / "blocks.py"
-_spec = importlib.util.spec_from_file_location("full_budget_blocks", _PATH)
-blocks = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(blocks)
+from fpo_ref.analysis import progress as blocks
+from fpo_ref.analysis.__main__ import main as cli
 
 _TASK = "SafetyHopperVelocity-v1"
 _COLS = ("epoch", "env_steps", "episodes", "ep_return", "ep_cost", "ep_length", "feasible_share", "beta",
@@ -59,7 +57,7 @@ def test_a_block_past_the_runs_end_is_cut_and_said(tmp_path):
     lag = [{"episodes": 1, "ep_return": 7.0, "ep_cost": 3.0, "ep_length": 50.0, "feasible_share": "",
             "beta": "", "multiplier": 2.0 + i, "log_std": 0.0, "violating_share": ""} for i in range(4)]
     _run(tmp_path, "ppo_lag", 0, lag)
-    out = blocks.table(_TASK, 0, ["fpo", "ppo_lag"], [0, 3, 6], [tmp_path]).splitlines()
+    out = blocks.blocks_table(_TASK, 0, ["fpo", "ppo_lag"], [0, 3, 6], [tmp_path]).splitlines()
     assert len(out) == 4
     # PPO-Lag has 4 epochs: its second block is epoch 3 alone, its multiplier the last epoch's (5.0)
     assert out[3].startswith("| 3-5 | 50.0 |") and "| 7.0 (to 3) | 3.00 | 50 | 5.00 | 0.00 |" in out[3]
@@ -69,11 +67,38 @@ def test_the_copy_with_more_epochs_wins(tmp_path):
     rows = _fpo_rows()
     _run(tmp_path / "data", "fpo", 0, rows[:2])
     _run(tmp_path / "resume", "fpo", 0, rows)
-    found = blocks._find([tmp_path / "data", tmp_path / "resume"], _TASK, "fpo-seed0")
+    found = blocks.latest_copies([tmp_path / "data", tmp_path / "resume"])[f"{_TASK}/fpo-seed0"]
     assert found == tmp_path / "resume" / _TASK / "fpo-seed0"
 
 
-def test_bad_edges_are_refused(capsys):
-    with pytest.raises(SystemExit):
-        blocks.main([_TASK, "0", "--edges", "0,50,40"])
-    assert "--edges" in capsys.readouterr().err
+def test_bad_edges_are_refused(tmp_path, capsys):
+    _run(tmp_path, "fpo", 0, _fpo_rows())
+    assert cli(["blocks", _TASK, "0", "--edges", "0,50,40", "--folders", str(tmp_path)]) == 2
+    assert "edges must be at least two increasing epochs" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="comma-separated integers"):
+        blocks.parse_edges("0,a")
+
+
+def test_a_missing_run_or_folder_is_named(tmp_path):
+    with pytest.raises(ValueError, match=r"no SafetyHopperVelocity-v1/ppo-seed0/progress.csv"):
+        blocks.blocks_table(_TASK, 0, ["ppo"], [0, 3], [tmp_path])
+    with pytest.raises(ValueError, match="is not a folder"):
+        blocks.progress_table([tmp_path / "absent"])
+
+
+def test_progress_rows_average_the_last_ten_epochs_with_an_episode(tmp_path):
+    # 12 epochs of a 20-epoch run: the last 10 are epochs 2..11; epoch 5 has no finished episode, so
+    # the cost is the mean of 2..11 without 5, by hand: (sum(2..11) - 5) / 9
+    rows = [{"episodes": 0 if i == 5 else 1, "ep_return": 10.0 * i, "ep_cost": float(i), "ep_length": 1.0,
+             "feasible_share": 0.5, "beta": 0.25 * i, "multiplier": "", "log_std": 0.0,
+             "violating_share": 0.0} for i in range(12)]
+    _run(tmp_path, "fpo", 3, rows, epochs=20)
+    lag = [{"episodes": 1, "ep_return": 1.0, "ep_cost": 4.0, "ep_length": 1.0, "feasible_share": "",
+            "beta": "", "multiplier": 0.125, "log_std": 0.0, "violating_share": ""} for _ in range(3)]
+    _run(tmp_path, "ppo_lag", 3, lag, epochs=3)
+    cost = (sum(range(2, 12)) - 5) / 9
+    lines = blocks.progress_table([tmp_path]).splitlines()
+    assert lines[2] == (f"| {_TASK} | fpo-seed3 | 12 of 20 | 1,200 | {cost:.2f} | {10 * cost:.1f} | 2.750 |")
+    # fewer than 10 epochs: all of them; the multiplier is PPO-Lag's Lagrange multiplier
+    assert lines[3] == f"| {_TASK} | ppo_lag-seed3 | 3 of 3 | 300 | 4.00 | 1.0 | 0.125 |"
+    assert cli(["progress", str(tmp_path)]) == 0

@@ -1,12 +1,12 @@
 """Per task, whether our FPO reproduces the paper's Table 2 cell, from a report's ``table.csv``.
 
-    python results/full_budget/verdict.py results/full_budget/report/table.csv
-
-The rule is :mod:`fpo_ref.analysis.verdict` (its docstring defines it; ``python -m fpo_ref.analysis
-table2`` applies it to every column of Table 2). This script applies it to every FPO row of a
-report's table that has a ``ppo_lag`` row on its task (``fpo``, the paper's algorithm, and any tagged
-variant ``fpo-TAG`` such as ``fpo-released``, judged against the same Table 2 FPO cell: the paper's
-numbers are the released code's):
+``python -m fpo_ref.analysis verdict results/full_budget/report/table.csv`` writes
+``report/verdict.md``. The rule is :mod:`fpo_ref.analysis.verdict` (its docstring defines it;
+``python -m fpo_ref.analysis table2`` applies it to every column of Table 2). This module applies it
+to every FPO row of a report's table (:func:`fpo_ref.deep.report.write_report`) that has a ``ppo_lag``
+row on its task (``fpo``, the paper's algorithm, and any tagged variant ``fpo-TAG`` such as
+``fpo-released``, judged against the same Table 2 FPO cell: the paper's numbers are the released
+code's):
 
 * our seed mean ``within``, ``below`` or ``above`` the paper's ``m ± s``, for cost and for return, and
   whether our 95% interval (Student t over the seeds, ``cost_ci95``/``return_ci95``) overlaps it;
@@ -14,19 +14,19 @@ numbers are the released code's):
 * **reproduces** when both are within and both orderings hold; ``provisional`` with fewer than
   :data:`fpo_ref.analysis.verdict.MIN_SEEDS` seeds in the FPO or the PPO-Lag row.
 
-Rows of other algorithms are ignored. Prints a Markdown table; exits 2 on a table without the
-expected columns.
+Rows of other algorithms are ignored.
 """
 
 from __future__ import annotations
 
 import csv
 import math
-import sys
 from pathlib import Path
 
 from fpo_ref.analysis import verdict
 from fpo_ref.analysis.stats import SeedSummary
+
+__all__ = ["COLUMNS", "place", "read_table", "verdicts"]
 
 COLUMNS = ("env_id", "algorithm", "n_seeds", "cost_mean", "cost_ci95", "return_mean", "return_ci95",
            "paper_cost_mean", "paper_cost_spread", "paper_return_mean", "paper_return_spread")
@@ -68,6 +68,7 @@ def _paper_fpo(env: str) -> dict[str, str]:
 
 
 def verdicts(rows: list[dict[str, str]]) -> list[str]:
+    """The Markdown lines of the verdict table (header first) of a report's ``table.csv`` rows."""
     by = {(r["env_id"], r["algorithm"]): r for r in rows}
     lines = ["| task | FPO | seeds | FPO cost (paper) | FPO return (paper) | cost vs paper | return vs paper "
              "| ordering, ours (paper) | reproduces |",
@@ -110,20 +111,13 @@ def verdicts(rows: list[dict[str, str]]) -> list[str]:
     return lines
 
 
-def main(argv: list[str]) -> int:
-    if len(argv) != 1:
-        print(__doc__.split("\n\n")[1], file=sys.stderr)
-        return 2
-    with Path(argv[0]).open(newline="", encoding="utf-8") as fh:
+def read_table(path: Path) -> list[dict[str, str]]:
+    """The rows of a report's ``table.csv``; ``ValueError`` naming the file when it lacks a column of
+    :data:`COLUMNS` or has no rows."""
+    with Path(path).open(newline="", encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
     missing = [c for c in COLUMNS if rows and c not in rows[0]]
     if not rows or missing:
-        print(f"{argv[0]}: not a report table.csv (missing columns: {', '.join(missing) or 'no rows'})",
-              file=sys.stderr)
-        return 2
-    print("\n".join(verdicts(rows)))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+        why = ", ".join(missing) or "no rows"
+        raise ValueError(f"{path}: not a report table.csv (missing columns: {why})")
+    return rows

@@ -1,6 +1,9 @@
-"""Summarise ``speed_quiet.sh``'s folder: wall time and env-steps/s of each run, per epoch and whole.
+"""Summarize ``speed_quiet.sh``'s folder: wall time and env-steps/s of each run, per epoch and whole.
 
-    python results/baselines_vs_omnisafe/speed_quiet.py OUT_DIR
+    python tools/speed_quiet.py OUT_DIR   # results/baselines_vs_omnisafe/speed_quiet.sh runs it last
+
+It reads OmniSafe's progress files of the scratch venv's runs (``tools/sg_venv.sh``) beside ours, so it
+lives with the OmniSafe runner (``tools/run_omnisafe.py``) rather than in the package.
 
 Per epoch: OmniSafe's ``Time/Epoch`` (rollout and update of the epoch) and 20,000 steps over our
 ``progress.csv`` ``sps`` column (the same span: rollout, advantages and update). Whole: the
