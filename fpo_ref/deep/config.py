@@ -144,12 +144,12 @@ class PPOConfig:
                                     "(not in the paper; a state-independent learned log std as OmniSafe's "
                                     "gaussian_learning actor; default -0.5, and 0 for the baselines "
                                     "with --baseline-conventions omnisafe, OmniSafe's value)")
-    obs_normalize: bool = _f(True, "normalise observations with running statistics (OmniSafe: True)")
+    obs_normalize: bool = _f(True, "normalize observations with running statistics (OmniSafe: True)")
     tanh_impl: str = _f("auto", "implementation of the hidden layers' tanh: fast (a compiled float32 "
                          "kernel, within 1e-6 of torch.tanh; fpo_ref/deep/fast_tanh.py), torch (torch.tanh) "
                          "or auto (fast when a C compiler is available, else torch); config.json records "
                          "the one used")
-    adv_normalize: bool = _f(True, "standardise the reward and feasibility/cost advantages over the epoch "
+    adv_normalize: bool = _f(True, "standardize the reward and feasibility/cost advantages over the epoch "
                              "before they are combined (OmniSafe: standardized_rew_adv/_cost_adv)")
 
 
@@ -188,12 +188,12 @@ class FPOConfig:
                            "(the release: 0.35)")
     recovery_critic: bool | None = _f(None, "a fourth network R_psi, the CDF of 1 - c, whose advantage "
                                       "drives the policy at violating steps (paper: false, released: true)")
-    standardize_mixed: bool | None = _f(None, "standardise the mixed advantage over the epoch before the "
+    standardize_mixed: bool | None = _f(None, "standardize the mixed advantage over the epoch before the "
                                         "policy loss (paper: false, released: true)")
-    standardize_recovery: bool | None = _f(None, "with --recovery-critic and --adv-normalize, standardise "
+    standardize_recovery: bool | None = _f(None, "with --recovery-critic and --adv-normalize, standardize "
                                            "the recovery advantage A_R over the epoch (all steps, A_R = 0 "
                                            "at the non-violating ones) before it enters the mix, as the "
-                                           "release standardises it with A_F (paper: false, released: true)")
+                                           "release standardizes it with A_F (paper: false, released: true)")
     beta_objective: str | None = _f(None, "what beta ascends: eq14 (the Eq. (14) increment, a mean over all "
                                     "samples with the ratio outside the positive part) or released (the mean "
                                     "over feasible steps of (ratio A_F / (1 - gamma_c) + F - eps)+; requires "
@@ -224,8 +224,8 @@ class BaselineConfig:
                                           "--obs-norm and --init-log-std only")
     cost_gae_gamma: str | None = _f(None, "discount of PPO-Lag's cost GAE and cost-critic target: cost "
                                     "(--cost-gamma; ours) or reward (--gamma, as OmniSafe's buffer)")
-    cost_adv_norm: str | None = _f(None, "with --adv-normalize, the cost advantage is standardised "
-                                   "(standardize; ours) or only centred, mean subtracted (center; OmniSafe)")
+    cost_adv_norm: str | None = _f(None, "with --adv-normalize, the cost advantage is standardized "
+                                   "(standardize; ours) or only centered, mean subtracted (center; OmniSafe)")
     lagrange_cost_window: int | None = _f(None, "J_c of the multiplier step: the mean cost of the episodes "
                                           "finished in the epoch (0; ours) or of the last N finished "
                                           "episodes, across epochs (N; OmniSafe: 50)")
@@ -233,7 +233,7 @@ class BaselineConfig:
                                     "dimensions (sum; ours) or averaged over them (mean; OmniSafe)")
     bias_init: str | None = _f(None, "initial biases of every Linear layer: zeros (ours) or torch's "
                                "default U(-1/sqrt(fan_in), 1/sqrt(fan_in)) (uniform; OmniSafe)")
-    obs_norm: str | None = _f(None, "observation normaliser: population std with 1e-8 inside the root, "
+    obs_norm: str | None = _f(None, "observation normalizer: population std with 1e-8 inside the root, "
                               "clip +-10 (ours) or the unbiased std floored at 0.01, clip +-5, raw "
                               "observations while at most one has been seen (omnisafe)")
 
@@ -358,7 +358,7 @@ def build_parser(prog: str = "python -m fpo_ref.deep.train") -> argparse.Argumen
 
 
 #: Values that options added after a run was written take when its ``config.json`` lacks them: the
-#: behaviour of the code that wrote it (``tanh_impl``: runs before the fast kernel used torch.tanh).
+#: behavior of the code that wrote it (``tanh_impl``: runs before the fast kernel used torch.tanh).
 _LEGACY: dict[str, dict[str, Any]] = {"ppo": {"tanh_impl": "torch"}}
 #: Runs written before ``--standardize-recovery`` fed A_R to the mix raw.
 _LEGACY["fpo"] = {"standardize_recovery": False}
@@ -486,7 +486,7 @@ def _check_conventions(cfg: Config) -> None:
         if departed:
             flags = ", ".join(f"--{name.replace('_', '-')} {value}" for name, value in departed.items())
             raise ConfigError(f"{flags}: not a convention of FPO (PPO-Lag's cost critic and multiplier "
-                              "only; FPO standardises A_F, as the release does); FPO takes "
+                              "only; FPO standardizes A_F, as the release does); FPO takes "
                               f"--{', --'.join(n.replace('_', '-') for n in FPO_CONVENTIONS)} and "
                               "--init-log-std of the conventions")
 

@@ -1,4 +1,4 @@
-"""Networks of the deep agent: Gaussian actor, value critic, feasibility critic; observation normaliser.
+"""Networks of the deep agent: Gaussian actor, value critic, feasibility critic; observation normalizer.
 
 All are (64, 64) tanh MLPs with Kaiming-uniform weights (Table 1). The actor is a diagonal Gaussian
 with a state-independent learned log standard deviation (OmniSafe's ``gaussian_learning`` actor).
@@ -218,10 +218,10 @@ class RunningNorm(nn.Module):
     """Running mean / variance of observations (parallel Welford update), clipped to +-clip.
 
     The statistics are float64 buffers, so they travel with ``state_dict`` into checkpoints. The
-    batch mean and variance are torch reductions; the rest of the update and the normalisation
+    batch mean and variance are torch reductions; the rest of the update and the normalization
     are elementwise IEEE operations (``+ - * /``, ``sqrt``, ``min``/``max``), which numpy
     evaluates to the same bits as torch in the same order, so :meth:`update_numpy` and
-    :meth:`normalise` run them on numpy views of the buffers: the rollout calls them once per
+    :meth:`normalize` run them on numpy views of the buffers: the rollout calls them once per
     vector step, where a torch call's fixed cost outweighs its arithmetic.
     """
 
@@ -268,7 +268,7 @@ class RunningNorm(nn.Module):
         var[...] = (var * count + batch_var * n + delta**2 * count * n / total) / total
         count_arr[...] = total
 
-    def normalise(self, x: np.ndarray) -> np.ndarray:
+    def normalize(self, x: np.ndarray) -> np.ndarray:
         """``forward``'s values for a float64 array, as float64 (cast to float32 for ``forward``'s)."""
         mean, var, _ = self.arrays()
         out = x - mean
@@ -279,3 +279,6 @@ class RunningNorm(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         out = (x.to(torch.float64) - self.mean) / torch.sqrt(self.var + self.eps)
         return out.clamp(-self.clip, self.clip).to(torch.float32)
+
+    #: Deprecated spelling of :meth:`normalize` (callers written against it: the agent's rollout path).
+    normalise = normalize

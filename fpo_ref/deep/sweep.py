@@ -205,7 +205,7 @@ def requested_config(spec: RunSpec) -> dict[str, Any]:
     return json.loads(json.dumps(config_to_dict(cfg)))
 
 
-def _normalised(data: dict[str, Any]) -> dict[str, Any]:
+def _normalized(data: dict[str, Any]) -> dict[str, Any]:
     from fpo_ref.deep.config import config_from_dict, config_to_dict
 
     return json.loads(json.dumps(config_to_dict(config_from_dict(data, saved=True))))
@@ -217,10 +217,10 @@ def config_differences(saved: dict[str, Any], requested: dict[str, Any]) -> list
     from fpo_ref.deep.config import ConfigError
 
     try:
-        saved = _normalised(saved)
+        saved = _normalized(saved)
     except (ConfigError, TypeError) as exc:
         return [f"its config cannot be read with this version: {exc}"]
-    requested = _normalised(requested)
+    requested = _normalized(requested)
     diffs = []
     for group, fields in requested.items():
         for name, want in fields.items():

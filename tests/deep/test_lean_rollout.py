@@ -147,7 +147,7 @@ def test_running_norm_in_numpy_is_its_torch_form_bit_for_bit():
         for name in ("mean", "var", "count"):
             assert _equal(getattr(new, name), getattr(ref, name))
         probe = rng.normal(size=(3, 7)) * 50
-        assert _equal(torch.from_numpy(new.normalise(probe).astype(np.float32)), ref(torch.as_tensor(probe)))
+        assert _equal(torch.from_numpy(new.normalize(probe).astype(np.float32)), ref(torch.as_tensor(probe)))
         n = float(ref.count)
         expected = omnisafe_normalise(torch.as_tensor(probe), ref.mean, ref.var, ref.count)
         got = omnisafe_normalise_numpy(probe, *(a for a in new.arrays()[:2]), n)
