@@ -200,7 +200,7 @@ class FPOConfig:
                                     "--beta-update epoch)")
     beta_update: str = _f("epoch", "when to apply Eq. (14): once per epoch over the whole batch (epoch) or "
                           "after every policy minibatch (minibatch, the literal reading of Algorithm 1, "
-                          "which drives beta up 200x faster; docs/findings.md F-I-10)")
+                          "which drives beta up 200x faster; docs/experiments.md F-I-10)")
     feasible_mask: str | None = _f(None, "what decides the feasible region and the weight alpha: the "
                                    "critic's F_phi(x) <= eps (critic, Sec. 4.4; paper), the GAE target "
                                    "F_phi(x) + A_F <= eps, clipped as the F_phi regression target is "
