@@ -129,3 +129,43 @@ def test_a_quoted_figure_is_the_generated_tables(doc, passage, cells):
     expected = passage.format(*values)
     assert expected in _squash((ROOT / doc).read_text(encoding="utf-8")), (
         f"{doc} does not quote {expected!r} (the generated tables' figures)")
+
+
+#: (doc, passage with the p values left as format fields, data folder, task, then per p value the pair
+#: of columns and the score, ``cost`` or ``ret``). The p values are Welch's t test on the runs' last-10%
+#: scores, from the committed ``progress.csv`` files (``python -m fpo_ref.analysis seeds``).
+P_VALUES = [
+    (EXP, "Welch p = {:.2f} on cost, {:.2f} on return, `python -m fpo_ref.analysis seeds`",
+     "results/full_budget/data", HOP, [("fpo", "ppo_lag", "cost"), ("fpo", "ppo_lag", "ret")]),
+    (EXP, "Welch p = {:.3f} with two seeds a side", "results/full_budget/data", PC1,
+     [("fpo", "fpo-released", "cost")]),
+    (EXP, "Welch p = {:.3f} on cost and {:.2f} on return", "results/variants_1M/data", PG1,
+     [("fpo", "fpo-released", "cost"), ("fpo", "fpo-released", "ret")]),
+    (EXP, "(p = {:.3f} / {:.2f}). Both pieces", "results/variants_1M/data", PG1,
+     [("fpo-linear-f-adam-beta", "fpo-released", "cost"), ("fpo-linear-f-adam-beta", "fpo-released", "ret")]),
+    ("results/variants_1M/README.md", "(38.5 / 11.5) p = **{:.3f}** on cost and {:.2f} on return",
+     "results/variants_1M/data", PG1,
+     [("fpo-linear-f-adam-beta", "fpo-released", "cost"), ("fpo-linear-f-adam-beta", "fpo-released", "ret")]),
+    ("results/full_budget/README.md", "Welch p = {:.2f} on cost, {:.2f} on return). These are the release's",
+     "results/full_budget/data", HOP, [("fpo", "fpo-released", "cost"), ("fpo", "fpo-released", "ret")]),
+]
+
+
+@functools.cache
+def _complete_scores(data: str, env: str) -> tuple:
+    from fpo_ref.analysis.seeds import seed_scores
+
+    return tuple(s for s in seed_scores(ROOT / data, env) if s.complete)
+
+
+@pytest.mark.parametrize(("doc", "passage", "data", "env", "pairs"), P_VALUES,
+                         ids=[f"{d}: {p[:40]}" for d, p, *_ in P_VALUES])
+def test_a_quoted_p_value_is_the_runs(doc, passage, data, env, pairs):
+    from fpo_ref.analysis.stats import welch_t
+
+    scores = _complete_scores(data, env)
+    values = [welch_t([getattr(s, m) for s in scores if s.label == a],
+                      [getattr(s, m) for s in scores if s.label == b]).p_value for a, b, m in pairs]
+    expected = passage.format(*values)
+    assert expected in _squash((ROOT / doc).read_text(encoding="utf-8")), (
+        f"{doc} does not quote {expected!r} (Welch's test on the committed runs)")
