@@ -21,7 +21,7 @@ the SOURCE folders and writes into ``--out``:
 runs of one arm (complete or not: a config is fixed when the run starts) must agree on those fields.
 
 **Runs used.** Only complete runs (as many epochs as ``ceil(total_steps / steps_per_epoch)``) with a
-last-10% score (:func:`fpo_ref.deep.report.final_score`) enter numbers and the figure; the others are
+last-10% score (:func:`fpo_ref.analysis.stats.final_score`) enter numbers and the figure; the others are
 counted (``+k incomplete``, ``+k unscored``). Arms of the queue without runs are listed with ``—``.
 """
 

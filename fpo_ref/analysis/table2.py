@@ -27,7 +27,7 @@ switches on our conventions. Folders of other names are not Table 2 columns; the
 named in ``table.md``.
 
 **Runs used.** Only complete runs (as many epochs as ``ceil(total_steps / steps_per_epoch)``) that
-have a last-10% score (:func:`fpo_ref.deep.report.final_score`). The others are left out of every
+have a last-10% score (:func:`fpo_ref.analysis.stats.final_score`). The others are left out of every
 number and figure and counted per cell (``+k incomplete``). One (task, column, seed) in two folders,
 and one cell with runs of different ``total_steps``, are errors.
 """
@@ -161,9 +161,9 @@ def _verdict_word(v: CellVerdict) -> str:
 
 def score_runs(runs: Sequence) -> tuple[list, list[tuple[int, float, float, int]], list[int], list[int]]:
     """``runs`` (report ``Run`` objects) sorted by seed into those used, their ``(seed, cost, return,
-    k)`` last-10% scores (:func:`fpo_ref.deep.report.final_score`), and the seeds left out: incomplete
+    k)`` last-10% scores (:func:`fpo_ref.analysis.stats.final_score`), and the seeds left out: incomplete
     runs, and complete ones without a finished episode in their last ``k`` epochs (unscored)."""
-    from fpo_ref.deep.report import final_score
+    from fpo_ref.analysis.stats import final_score
 
     used, scores, incomplete, unscored = [], [], [], []
     for run in sorted(runs, key=lambda r: r.seed):
