@@ -27,7 +27,7 @@ switches on our conventions. Folders of other names are not Table 2 columns; the
 named in ``table.md``.
 
 **Runs used.** Only complete runs (as many epochs as ``ceil(total_steps / steps_per_epoch)``) that
-have a last-10% score (:func:`fpo_ref.deep.report.final_score`). The others are left out of every
+have a last-10% score (:func:`fpo_ref.analysis.stats.final_score`). The others are left out of every
 number and figure and counted per cell (``+k incomplete``). One (task, column, seed) in two folders,
 and one cell with runs of different ``total_steps``, are errors.
 """
@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from fpo_ref.analysis.stats import SeedSummary, summarise_seeds
+from fpo_ref.analysis.stats import SeedSummary, summarize_seeds
 from fpo_ref.analysis.verdict import MIN_SEEDS, CellVerdict, judge
 
 if TYPE_CHECKING:
@@ -151,7 +151,7 @@ def _evaluations(runs: Sequence) -> tuple[tuple[int, ...], dict]:
             values[m][1].append(ret)
     if not seeds:
         return (), {}
-    return tuple(seeds), {m: (summarise_seeds(c), summarise_seeds(r)) for m, (c, r) in values.items()}
+    return tuple(seeds), {m: (summarize_seeds(c), summarize_seeds(r)) for m, (c, r) in values.items()}
 
 
 def _verdict_word(v: CellVerdict) -> str:
@@ -161,9 +161,9 @@ def _verdict_word(v: CellVerdict) -> str:
 
 def score_runs(runs: Sequence) -> tuple[list, list[tuple[int, float, float, int]], list[int], list[int]]:
     """``runs`` (report ``Run`` objects) sorted by seed into those used, their ``(seed, cost, return,
-    k)`` last-10% scores (:func:`fpo_ref.deep.report.final_score`), and the seeds left out: incomplete
+    k)`` last-10% scores (:func:`fpo_ref.analysis.stats.final_score`), and the seeds left out: incomplete
     runs, and complete ones without a finished episode in their last ``k`` epochs (unscored)."""
-    from fpo_ref.deep.report import final_score
+    from fpo_ref.analysis.stats import final_score
 
     used, scores, incomplete, unscored = [], [], [], []
     for run in sorted(runs, key=lambda r: r.seed):
@@ -218,7 +218,7 @@ def load_table2(sources: Sequence[Path]) -> Table2:
             raise ReportError(f"{env} / {column} mixes runs of total_steps {sorted(steps)}")
         summary = None
         if scores:
-            summary = (summarise_seeds(s[1] for s in scores), summarise_seeds(s[2] for s in scores))
+            summary = (summarize_seeds(s[1] for s in scores), summarize_seeds(s[2] for s in scores))
             if column == "ppo_lag":
                 lag_summary[env] = summary
         prepared[(env, column)] = (used, scores, tuple(incomplete), tuple(unscored),
