@@ -33,9 +33,11 @@ def _run_folder(root: Path, name: str, epochs_done: int, epochs_total: int) -> P
     return run
 
 
-def _carry(mode: str, sweep: Path, store: Path) -> str:
+def _carry(mode: str, sweep: Path, store: Path, **extra: str) -> str:
     env = {**os.environ, "CARRY_STORE": str(store), "CARRY_DONE": str(store.parent / "done"),
-           "PYTHON": sys.executable}
+           "PYTHON": sys.executable, **extra}
+    if "CARRY_SNAPSHOTS" not in extra:  # the default, whatever the caller's environment says
+        env.pop("CARRY_SNAPSHOTS", None)
     proc = subprocess.run(["bash", str(_SCRIPT), mode, str(sweep)], capture_output=True, text=True,
                           env=env, timeout=60)
     assert proc.returncode == 0, proc.stderr
@@ -55,8 +57,9 @@ def test_save_then_restore_round_trip(tmp_path: Path) -> None:
     for name in ("checkpoint.pt", "config.json", "progress.csv", "train.log", "snapshots/epoch-00001.pt"):
         assert (saved / name).read_bytes() == (part / name).read_bytes(), name
     final = tmp_path / "done" / "TaskA-v1" / "ppo_lag-seed0"
-    for name in ("checkpoint.pt", "config.json", "progress.csv", "snapshots/epoch-00001.pt"):
+    for name in ("checkpoint.pt", "config.json", "progress.csv"):
         assert (final / name).read_bytes() == (full / name).read_bytes(), name
+    assert not (final / "snapshots").exists()  # a complete run keeps its snapshots only when asked
     assert not (tmp_path / "done" / "TaskA-v1" / "fpo-seed0").exists()
 
     out = _carry("restore", fresh, store)
@@ -66,8 +69,17 @@ def test_save_then_restore_round_trip(tmp_path: Path) -> None:
     assert (back / "checkpoint.pt").read_bytes() == (part / "checkpoint.pt").read_bytes()
     assert (back / "snapshots" / "epoch-00001.pt").exists()
     done_back = fresh / "TaskA-v1" / "ppo_lag-seed0"
-    for name in ("checkpoint.pt", "config.json", "progress.csv", "snapshots/epoch-00001.pt"):
+    for name in ("checkpoint.pt", "config.json", "progress.csv"):
         assert (done_back / name).read_bytes() == (full / name).read_bytes(), name
+
+
+def test_a_complete_runs_snapshots_go_to_data_only_when_asked(tmp_path: Path) -> None:
+    sweep, store = tmp_path / "sweep", tmp_path / "store"
+    full = _run_folder(sweep, "TaskA-v1/fpo-seed0", epochs_done=500, epochs_total=500)
+    _carry("save", sweep, store, CARRY_SNAPSHOTS="1")
+    final = tmp_path / "done" / "TaskA-v1" / "fpo-seed0"
+    snap = Path("snapshots") / "epoch-00001.pt"
+    assert (final / snap).read_bytes() == (full / snap).read_bytes()
 
 
 def test_restore_keeps_a_sweeps_own_checkpoint_and_save_moves_finished_runs(tmp_path: Path) -> None:

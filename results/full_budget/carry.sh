@@ -10,8 +10,9 @@
 # progress.csv, train.log and snapshots/ into results/full_budget/resume/<env>/<run>/. Checkpoints
 # are written atomically and `train --resume` drops progress rows past the checkpoint, so a copy
 # taken while the run trains is consistent. A complete run leaves resume/: `save` puts its final
-# checkpoint.pt, config.json, progress.csv and snapshots/ (the F_phi snapshots, about 25 kB each)
-# into data/<env>/<run>/ (beside collect.sh's copies),
+# checkpoint.pt, config.json, provenance.json and progress.csv into data/<env>/<run>/ (beside
+# collect.sh's copies), and its snapshots/ (the F_phi snapshots, 25-80 kB each) only with
+# CARRY_SNAPSHOTS=1, for a run whose snapshots a committed probe reads (results/README.md),
 # which keeps the trained policy and lets the next machine's sweep see the run as complete instead of
 # training it again. `restore` copies a run back, from resume/ (unfinished) and from data/ (complete,
 # where data/ has its checkpoint), only where SWEEP_DIR has no checkpoint for it; the queue then
@@ -24,6 +25,7 @@ SWEEP=${2:?usage: carry.sh save|restore SWEEP_DIR}
 STORE=${CARRY_STORE:-$HERE/resume}  # CARRY_STORE: another folder (the tests use one)
 DONE=${CARRY_DONE:-$HERE/data}      # CARRY_DONE: where complete runs' final checkpoints go
 PY=${PYTHON:-$HERE/../../.venv/bin/python}  # PYTHON: an interpreter with fpo_ref installed
+KEEP_SNAPSHOTS=${CARRY_SNAPSHOTS:-0}  # CARRY_SNAPSHOTS=1: a complete run's snapshots/ go to data/ too
 
 # "done total": the run's progress rows and the epochs its config asks for, by the report's rule
 # (fpo_ref.deep.report.load_run), the one collect.sh applies when it counts a run complete.
@@ -45,7 +47,9 @@ case "$MODE" in
         cp "$ckpt" "$final/checkpoint.pt.tmp" && mv "$final/checkpoint.pt.tmp" "$final/checkpoint.pt"
         cp "$run/config.json" "$run/progress.csv" "$final/"
         [ -e "$run/provenance.json" ] && cp "$run/provenance.json" "$final/"
-        if [ -d "$run/snapshots" ]; then rm -rf "$final/snapshots"; cp -r "$run/snapshots" "$final/"; fi
+        if [ "$KEEP_SNAPSHOTS" = 1 ] && [ -d "$run/snapshots" ]; then
+          rm -rf "$final/snapshots"; cp -r "$run/snapshots" "$final/"
+        fi
         rm -rf "$dest"; echo "complete: $name, final checkpoint kept in $DONE"; continue
       fi
       mkdir -p "$dest"
