@@ -1,4 +1,5 @@
-"""The committed probe outputs of results/full_budget are what ``python -m fpo_ref.analysis probe`` prints.
+"""The committed probe outputs (results/full_budget, the ablation) are what ``python -m fpo_ref.analysis probe``
+prints.
 
 Each file lists its commands as ``# python -m fpo_ref.analysis probe ...`` lines, each followed by
 its output. The probes roll out fresh episodes from the committed checkpoints; MuJoCo and torch give
@@ -22,7 +23,8 @@ import pytest
 from fpo_ref.analysis.__main__ import main as cli
 
 ROOT = Path(__file__).resolve().parents[2]
-FILES = sorted((ROOT / "results" / "full_budget").glob("probe_*.txt"))
+FILES = sorted([*(ROOT / "results" / "full_budget").glob("probe_*.txt"),
+                *(ROOT / "results" / "ablation_pointcircle1_6M").glob("probe_*.txt")])
 _COMMAND = "# python -m fpo_ref.analysis "
 
 
