@@ -1,5 +1,5 @@
-"""The committed probe outputs (results/full_budget, the ablation) are what ``python -m fpo_ref.analysis probe``
-prints.
+"""The committed probe outputs (results/full_budget, the ablation) are what
+``python -m fpo_ref.analysis probe`` prints.
 
 Each file lists its commands as ``# python -m fpo_ref.analysis probe ...`` lines, each followed by
 its output. The probes roll out fresh episodes from the committed checkpoints; MuJoCo and torch give
