@@ -80,6 +80,8 @@ QUOTES = [
     (EXP, "the printed FPO earns {:.1f} at cost {:.2f}", _t2(SWIM, "fpo", "return_mean", "cost_mean")),
     (EXP, "(last-10% cost {:.2f}) where the printed FPO is not ({:.1f})",
      [(AB, {"arm": "r0"}, "cost_mean"), (AB, {"arm": "p0"}, "cost_mean")]),
+    (EXP, "the release with the paper's sigmoid `F_φ` stays safe (last-10% cost {:.2f} on seed 0)",
+     [(AB, {"arm": "r-f_output"}, "cost_mean")]),
     # the summary table of the experiment log
     (EXP, "(cost {:.2f} and {:.2f})",
      _report(V1M, HOP, "fpo-released", "cost_mean") + _report(V1M, HOP, "fpo", "cost_mean")),
