@@ -103,10 +103,6 @@ QUOTES = [
     ("results/full_budget/README.md", "FPO's two-seed mean is {:.1f} / {:.1f}", _report(FB, PC1, "fpo", *CR)),
     ("results/full_budget/README.md", "Its two-seed mean is {:.2f} / {:.1f}",
      _report(FB, PC1, "fpo-released", *CR)),
-    ("README.md", "the released code is safer than the paper's FPO (cost {:.1f} against {:.1f}, p = 0.048) "
-     "at the same return ({:.1f} / {:.1f})",
-     _report(V1M, PG1, "fpo-released", "cost_mean") + _report(V1M, PG1, "fpo", "cost_mean")
-     + _report(V1M, PG1, "fpo-released", "return_mean") + _report(V1M, PG1, "fpo", "return_mean")),
     ("results/full_budget/README.md", "- cost {:.2f} against {:.1f}, Welch p",
      _report(FB, PC1, "fpo-released", "cost_mean") + _report(FB, PC1, "fpo", "cost_mean")),
 ]

@@ -19,6 +19,10 @@ adds a table of those evaluations per cell, mean ± sample std over the seeds ev
 ``table.csv`` the same in its ``eval_*`` columns; the paper reports training episodes only, so these
 are not judged. Nothing else in ``--out`` is touched.
 
+With ``--readme FILE`` the command also writes the table's excerpt (:func:`table_excerpt`: the cells
+with runs, a line each) between the lines ``<!-- table2:start -->`` and ``<!-- table2:end -->`` of
+FILE (the repository's README.md), leaving the rest of FILE as it is.
+
 **Columns.** A run's column is its folder's name without ``-seed<N>`` (``fpo``, ``ppo_lag``,
 ``fpo-released``), except that an ``fpo-released`` folder whose ``config.json`` is not the complete
 release (``fpo.standardize_recovery`` true and ``baseline.baseline_conventions`` ``"omnisafe"``;
@@ -52,8 +56,9 @@ from fpo_ref.analysis.verdict import MIN_SEEDS, CellVerdict, judge
 if TYPE_CHECKING:
     from fpo_ref.deep.data import PaperCell
 
-__all__ = ["COLUMNS", "Table2", "Table2Cell", "column_of", "curves_figure", "is_complete_release",
-           "load_table2", "plot_curves", "score_runs", "table_csv", "table_markdown", "write_table2"]
+__all__ = ["COLUMNS", "README_END", "README_START", "Table2", "Table2Cell", "column_of", "curves_figure",
+           "is_complete_release", "load_table2", "plot_curves", "replace_readme_block", "score_runs",
+           "table_csv", "table_excerpt", "table_markdown", "write_table2"]
 
 #: The Table 2 columns, in the table's order, and what each is.
 COLUMNS: dict[str, str] = {
@@ -359,6 +364,45 @@ def table_markdown(table: Table2, command: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: The lines of README.md between which ``--readme`` writes :func:`table_excerpt`.
+README_START, README_END = "<!-- table2:start -->", "<!-- table2:end -->"
+
+
+def table_excerpt(table: Table2, link: str = "results/table2/table.md") -> str:
+    """The cells with runs, a line each (task, column, seeds, our cost and return, the paper's cell,
+    whether it reproduces), and a line counting them; ``link`` is where the whole table is."""
+    lines = ["| task | column | seeds | cost | return | paper cost | paper return | reproduces |",
+             "|---|---|---:|---:|---:|---:|---:|---|"]
+    with_runs = [c for c in table.cells if c.verdict is not None]
+    for c in with_runs:
+        p = c.paper
+        lines.append(f"| {_task(c.env)} | `{c.column}` | {_seeds_text(c)} | {_ours(c.cost)} | {_ours(c.ret)} "
+                     f"| {_pm(p.cost_mean, p.cost_spread)} | {_pm(p.return_mean, p.return_spread)} "
+                     f"| {_verdict_word(c.verdict)} |")
+    tasks = {c.env for c in with_runs}
+    n_tasks = len({c.env for c in table.cells})
+    yes = [c for c in with_runs if c.verdict.reproduces is True]
+    provisional = sum(c.verdict.provisional for c in yes)
+    lines += ["", f"{len(with_runs)} of {len(table.cells)} cells have complete runs, on {len(tasks)} of "
+              f"{n_tasks} tasks; {len(yes)} reproduce{'s' if len(yes) == 1 else ''} the paper's cell "
+              f"({provisional} of {'it' if len(yes) == 1 else 'them'} provisional, on fewer than "
+              f"{MIN_SEEDS} seeds). The whole table, its rules and the final policies' evaluations: "
+              f"[{link}]({link})."]
+    return "\n".join(lines) + "\n"
+
+
+def replace_readme_block(text: str, excerpt: str) -> str:
+    """``text`` with the lines between :data:`README_START` and :data:`README_END` replaced by
+    ``excerpt``; ``ValueError`` unless each marker is a line of its own, once, start before end."""
+    lines = text.splitlines(keepends=True)
+    where = {m: [i for i, line in enumerate(lines) if line.strip() == m] for m in (README_START, README_END)}
+    if any(len(v) != 1 for v in where.values()) or where[README_START][0] > where[README_END][0]:
+        raise ValueError(f"the file must hold the lines {README_START!r} and {README_END!r} once each, "
+                         f"in that order (found {len(where[README_START])} and {len(where[README_END])})")
+    start, end = where[README_START][0], where[README_END][0]
+    return "".join(lines[:start + 1]) + excerpt + "".join(lines[end:])
+
+
 CSV_COLUMNS = ("env_id", "task", "column", "n_seeds", "seeds", "last_epochs", "n_incomplete",
                "incomplete_seeds", "n_unscored", "unscored_seeds", "total_steps", "cost_mean", "cost_std",
                "cost_ci95", "return_mean", "return_std", "return_ci95", "paper_algorithm",
@@ -502,19 +546,31 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, required=True, metavar="DIR",
                    help="where table.md, table.csv and curves.png are written (other files there are "
                    "left alone)")
+    p.add_argument("--readme", type=Path, metavar="FILE",
+                   help=f"also write the excerpt of the cells with runs between the lines {README_START} "
+                   f"and {README_END} of FILE (README.md)")
 
 
 def run(args: argparse.Namespace, command: str) -> int:
     from fpo_ref.deep.checkpoint import UnreadableRunFile
     from fpo_ref.deep.report import ReportError
 
+    readme = getattr(args, "readme", None)
     try:
+        readme_text = None if readme is None else readme.read_text(encoding="utf-8")
+        if readme_text is not None:
+            replace_readme_block(readme_text, "")  # refuse a file without the markers before writing
         table = write_table2(args.sources, args.out, command)
-    except (ReportError, FileNotFoundError, UnreadableRunFile) as exc:
+        if readme_text is not None:
+            from fpo_ref.deep.checkpoint import atomic_write_bytes
+
+            new = replace_readme_block(readme_text, table_excerpt(table))
+            atomic_write_bytes(readme, new.encode("utf-8"))
+    except (ReportError, FileNotFoundError, UnreadableRunFile, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     judged = sum(c.verdict is not None for c in table.cells)
     print(f"table.md, table.csv, curves.png written to {args.out} ({judged} of {len(table.cells)} cells "
-          "with runs)")
+          "with runs)" + ("" if readme is None else f"; the excerpt to {readme}"))
     return 0
 

@@ -249,3 +249,58 @@ def test_evaluations_of_the_runs_used_are_tabled_and_not_judged(generated):
     # mean ± sample std over the two seeds: cost 1.00 ± 1.41, return 1550.00 ± 70.71
     assert ("| HopperVelocity | `fpo` | 2 | 1.00 ± 1.41 | 1550.00 ± 70.71 | 2.00 ± 1.41 | 1350.00 ± 70.71 |"
             in md)
+
+
+README_TEXT = "# A project\n\nbefore\n\n<!-- table2:start -->\nstale\n<!-- table2:end -->\n\nafter\n"
+
+
+def test_readme_excerpt_holds_the_cells_with_runs(sources, tmp_path):
+    readme = tmp_path / "README.md"
+    readme.write_text(README_TEXT, encoding="utf-8")
+    out = tmp_path / "out"
+    assert main(["table2", "--out", str(out), "--readme", str(readme), *map(str, sources)]) == 0
+    text = readme.read_text(encoding="utf-8")
+    head, rest = text.split("<!-- table2:start -->\n")
+    block, tail = rest.split("<!-- table2:end -->\n")
+    assert head == "# A project\n\nbefore\n\n" and tail == "\nafter\n" and "stale" not in block
+    rows = [line for line in block.splitlines() if line.startswith("| ") and "---" not in line][1:]
+    # The six cells with runs, in Table 2's task order (Hopper before Swimmer) and column order; the
+    # numbers by hand from _make_sources: Hopper fpo seeds 0-2 score (0.6, 1500), (0.7, 1550),
+    # (0.8, 1600): mean 0.70 and 1550, sample std 0.10 and 50; seed 3 incomplete.
+    assert [r.split(" | ")[:2] for r in rows] == [
+        ["| HopperVelocity", "`fpo`"], ["| HopperVelocity", "`ppo_lag`"],
+        ["| HopperVelocity", "`fpo-released`"], ["| HopperVelocity", "`fpo-released-switches`"],
+        ["| SwimmerVelocity", "`fpo`"], ["| SwimmerVelocity", "`ppo_lag`"]]
+    assert rows[0] == ("| HopperVelocity | `fpo` | 3 (+1 incomplete) | 0.70 ± 0.10 | 1550.00 ± 50.00 "
+                       "| 0.67 ± 0.18 | 1572.20 ± 92.16 | yes |")
+    # fpo-released: cost 2.0 above the paper's 0.67 ± 0.18, one seed
+    assert rows[2].endswith("| 2.00 | 1550.00 | 0.67 ± 0.18 | 1572.20 ± 92.16 | no (provisional) |")
+    assert rows[4].startswith("| SwimmerVelocity | `fpo` | 1 (+1 unscored) | 0.40 | 150.00 |")
+    # 14 tasks x 3 columns + Hopper's fpo-released-switches row = 43 cells; by hand, every cell with
+    # runs but Hopper's fpo-released is inside the paper's spread with the paper's ordering, and three
+    # of those five have fewer than 3 seeds (Hopper switches, Swimmer fpo and ppo_lag).
+    assert ("6 of 43 cells have complete runs, on 2 of 14 tasks; 5 reproduce the paper's cell (3 of "
+            "them provisional, on fewer than 3 seeds).") in " ".join(block.split())
+
+
+@pytest.mark.parametrize("text", [
+    "no markers\n",
+    "<!-- table2:end -->\n<!-- table2:start -->\n",
+    "<!-- table2:start -->\n<!-- table2:end -->\n<!-- table2:start -->\n",
+])
+def test_readme_without_its_markers_is_refused_before_anything_is_written(sources, tmp_path, capsys, text):
+    readme = tmp_path / "README.md"
+    readme.write_text(text, encoding="utf-8")
+    out = tmp_path / "out"
+    assert main(["table2", "--out", str(out), "--readme", str(readme), *map(str, sources)]) == 2
+    assert "must hold the lines '<!-- table2:start -->' and '<!-- table2:end -->'" in capsys.readouterr().err
+    assert readme.read_text(encoding="utf-8") == text and not out.exists()
+
+
+def test_the_readme_shows_the_committed_runs_excerpt():
+    """README.md's block is what ``table2 --readme`` writes from the committed data: regenerate it
+    (README.md's command) when a run completes."""
+    root = Path(__file__).resolve().parents[2]
+    table = table2.load_table2([root / "results/full_budget/data", root / "results/table2/data"])
+    readme = (root / "README.md").read_text(encoding="utf-8")
+    assert table2.replace_readme_block(readme, table2.table_excerpt(table)) == readme
