@@ -23,8 +23,9 @@ def _run_folder(root: Path, name: str, epochs_done: int, epochs_total: int) -> P
     (run / "snapshots").mkdir(parents=True)
     env, run_name = name.split("/")
     cfg = {"run": {"env": env, "algo": run_name.split("-")[0], "seed": 0,
-                   "total_steps": 20_000 * epochs_total, "steps_per_epoch": 20_000}}
-    (run / "config.json").write_text(json.dumps(cfg), encoding="utf-8")
+                   "total_steps": 20_000 * epochs_total, "run_dir": str(run.resolve()),
+                   "steps_per_epoch": 20_000}}
+    (run / "config.json").write_text(json.dumps(cfg, indent=2), encoding="utf-8")
     rows = [f"{e},{20_000 * (e + 1)}" for e in range(epochs_done)]
     (run / "progress.csv").write_text("\n".join(["epoch,env_steps", *rows]) + "\n", encoding="utf-8")
     (run / "checkpoint.pt").write_bytes(os.urandom(64))
@@ -57,9 +58,15 @@ def test_save_then_restore_round_trip(tmp_path: Path) -> None:
     for name in ("checkpoint.pt", "config.json", "progress.csv", "train.log", "snapshots/epoch-00001.pt"):
         assert (saved / name).read_bytes() == (part / name).read_bytes(), name
     final = tmp_path / "done" / "TaskA-v1" / "ppo_lag-seed0"
-    for name in ("checkpoint.pt", "config.json", "progress.csv"):
+    for name in ("checkpoint.pt", "progress.csv"):
         assert (final / name).read_bytes() == (full / name).read_bytes(), name
     assert not (final / "snapshots").exists()  # a complete run keeps its snapshots only when asked
+    # its config names the folder relative to the sweep, and nothing else changes, line for line
+    kept = (final / "config.json").read_text().splitlines()
+    theirs = (full / "config.json").read_text().splitlines()
+    assert [i for i, (a, b) in enumerate(zip(kept, theirs, strict=True)) if a != b] == [6]  # its line
+    assert json.loads("\n".join(kept))["run"]["run_dir"] == "TaskA-v1/ppo_lag-seed0"
+    assert json.loads("\n".join(theirs))["run"]["run_dir"] == str(full.resolve())
     assert not (tmp_path / "done" / "TaskA-v1" / "fpo-seed0").exists()
 
     out = _carry("restore", fresh, store)
@@ -69,7 +76,7 @@ def test_save_then_restore_round_trip(tmp_path: Path) -> None:
     assert (back / "checkpoint.pt").read_bytes() == (part / "checkpoint.pt").read_bytes()
     assert (back / "snapshots" / "epoch-00001.pt").exists()
     done_back = fresh / "TaskA-v1" / "ppo_lag-seed0"
-    for name in ("checkpoint.pt", "config.json", "progress.csv"):
+    for name in ("checkpoint.pt", "progress.csv"):
         assert (done_back / name).read_bytes() == (full / name).read_bytes(), name
 
 

@@ -94,3 +94,29 @@ def test_no_tracked_text_names_a_place_outside_the_repository():
             if OUTSIDE.search(line):
                 found.append(f"  {file.relative_to(ROOT)}:{n}: {line.strip()[:120]}")
     assert not found, "names a place outside the repository:\n" + "\n".join(found)
+
+
+def _absolute_strings(obj) -> list[str]:
+    if isinstance(obj, dict):
+        return [s for v in obj.values() for s in _absolute_strings(v)]
+    if isinstance(obj, list):
+        return [s for v in obj for s in _absolute_strings(v)]
+    return [obj] if isinstance(obj, str) and obj.startswith("/") else []
+
+
+def test_committed_run_records_name_no_machine_path():
+    """The JSON records of complete runs (config.json, evaluation.json, provenance.json, OmniSafe's
+    configs) hold no absolute path: ``run.run_dir`` is ``<env>/<run>``, relative to the sweep folder
+    (``carry.sh save`` writes it so). Runs still training (``resume/``) keep theirs until they finish."""
+    import json
+
+    out = subprocess.run(["git", "-C", str(ROOT), "ls-files", "results"], capture_output=True, text=True,
+                         check=True)
+    found = {}
+    for f in out.stdout.split():
+        if f.endswith(".json") and "/resume/" not in f:
+            paths = _absolute_strings(json.loads((ROOT / f).read_text(encoding="utf-8")))
+            if paths:
+                found[f] = paths
+    assert not found, "absolute paths in committed run records:\n" + "\n".join(
+        f"  {f}: {', '.join(p)}" for f, p in sorted(found.items()))

@@ -34,6 +34,21 @@ epochs_done() {  # RUN_DIR
 r = load_run(Path(sys.argv[1])); print(len(r.env_steps), r.planned_epochs)' "$1"
 }
 
+# A complete run's config.json in data/ names its folder as <env>/<run> (relative to the sweep
+# folder), not the machine path it trained at; nothing reads run.run_dir of a complete run (a sweep
+# ignores the field, train --resume replaces it), and the line keeps its place in the file.
+relative_run_dir() {  # CONFIG_JSON ENV/RUN
+  "$PY" -c 'import json, sys; from pathlib import Path
+p, name = Path(sys.argv[1]), sys.argv[2]
+text = p.read_text(encoding="utf-8")
+if "run_dir" not in json.loads(text)["run"]:
+    sys.exit(0)
+old = json.dumps(json.loads(text)["run"]["run_dir"])
+new = text.replace(f"\"run_dir\": {old}", f"\"run_dir\": {json.dumps(name)}", 1)
+assert json.loads(new)["run"]["run_dir"] == name, p
+p.write_text(new, encoding="utf-8")' "$1" "$2"
+}
+
 case "$MODE" in
   save)
     for ckpt in "$SWEEP"/*/*/checkpoint.pt; do
@@ -46,6 +61,7 @@ case "$MODE" in
         final=$DONE/$name; mkdir -p "$final"
         cp "$ckpt" "$final/checkpoint.pt.tmp" && mv "$final/checkpoint.pt.tmp" "$final/checkpoint.pt"
         cp "$run/config.json" "$run/progress.csv" "$final/"
+        relative_run_dir "$final/config.json" "$name"
         [ -e "$run/provenance.json" ] && cp "$run/provenance.json" "$final/"
         if [ "$KEEP_SNAPSHOTS" = 1 ] && [ -d "$run/snapshots" ]; then
           rm -rf "$final/snapshots"; cp -r "$run/snapshots" "$final/"
