@@ -129,7 +129,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         return _run(args, p)
-    except (ValueError, FileNotFoundError, UnreadableRunFile) as exc:
+    except (ValueError, OSError, UnreadableRunFile) as exc:  # OSError: a missing file, a folder for a file
         print(f"error: {exc}", file=sys.stderr)
         return 2
 

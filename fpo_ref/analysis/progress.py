@@ -89,6 +89,9 @@ def progress_table(folders: Sequence[Path]) -> str:
     if not folders:
         raise ValueError("folders: give at least one folder of run folders")
     runs = latest_copies([_folder(f) for f in folders])
+    if not runs:
+        raise ValueError(f"folders: no <env>/<run>/ folder with a progress.csv under "
+                         f"{', '.join(map(str, folders))} (give the folders that hold the task folders)")
     lines = [f"| task | run | epochs done | env steps | cost, last {LAST_EPOCHS} epochs | "
              f"return, last {LAST_EPOCHS} epochs | β (FPO) or λ (PPO-Lag), last epoch |",
              "|---|---|---:|---:|---:|---:|---:|"]

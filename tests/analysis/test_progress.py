@@ -102,3 +102,14 @@ def test_progress_rows_average_the_last_ten_epochs_with_an_episode(tmp_path):
     # fewer than 10 epochs: all of them; the multiplier is PPO-Lag's Lagrange multiplier
     assert lines[3] == f"| {_TASK} | ppo_lag-seed3 | 3 of 3 | 300 | 4.00 | 1.0 | 0.125 |"
     assert cli(["progress", str(tmp_path)]) == 0
+
+
+def test_a_folder_without_runs_and_a_folder_for_a_file_are_one_line_errors(tmp_path, capsys):
+    run = _run(tmp_path, "fpo", 0, _fpo_rows())
+    assert cli(["progress", str(run)]) == 2  # a run folder, not a folder of task folders
+    err = capsys.readouterr().err
+    assert err.startswith("error: folders: no <env>/<run>/ folder with a progress.csv under")
+    assert err.count("\n") == 1
+    assert cli(["verdict", str(tmp_path)]) == 2  # a folder where a table.csv is expected
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "Is a directory" in err and err.count("\n") == 1
