@@ -210,10 +210,13 @@ def _against(args: argparse.Namespace) -> None:
           "the rounds; raw: 20 envs, 1000 vector steps of uniform random actions")
     print(f"{'task':26s} {'old':>7s} {'new':>7s} {'new/old':>7s} {'passes old':>12s} {'passes new':>12s} "
           f"{'physics':>8s} {'native':>7s} {'gym':>7s} {'nat/phys':>8s} {'gym/phys':>8s}")
+    sys.stdout.flush()  # the header before the first minute of training, also into a file
     for env_id in args.envs or AGAINST_TASKS:
         best = {"old": (0.0, []), "new": (0.0, [])}
-        for _ in range(args.rounds):
+        for r in range(args.rounds):
             for side, code in (("old", str(tree)), ("new", str(ROOT))):
+                print(f"  {env_id}: round {r + 1} of {args.rounds}, training the {side} code ...",
+                      file=sys.stderr, flush=True)
                 rate, passes = _train_rates(code, env_id)
                 if rate > best[side][0]:
                     best[side] = (rate, passes)

@@ -28,8 +28,9 @@ DEFAULT_INDEX = "https://download.pytorch.org/whl/cpu"
 #: Seconds to wait for the index to answer before falling back to the default build.
 TIMEOUT_S = 10.0
 #: What the default build costs on Linux, for the notice (torch's CUDA wheels from PyPI).
-DEFAULT_BUILD_COST = ("on Linux from PyPI that is the CUDA build, several GB of downloads with its nvidia-* "
-                      "packages, against about 190 MB for the CPU wheel")
+DEFAULT_BUILD_COST = ("a local CPU wheel on PIP_FIND_LINKS or pip.conf is taken if there is one; "
+                      "otherwise, on Linux, PyPI's is the CUDA build, several GB of downloads with its "
+                      "nvidia-* packages, against about 190 MB for the CPU wheel")
 
 
 def index_answers(url: str, timeout: float = TIMEOUT_S) -> tuple[bool, str]:
