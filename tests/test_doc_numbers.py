@@ -80,6 +80,15 @@ QUOTES = [
     (EXP, "the printed FPO earns {:.1f} at cost {:.2f}", _t2(SWIM, "fpo", "return_mean", "cost_mean")),
     (EXP, "(last-10% cost {:.2f}) where the printed FPO is not ({:.1f})",
      [(AB, {"arm": "r0"}, "cost_mean"), (AB, {"arm": "p0"}, "cost_mean")]),
+    (EXP, "std 0; `results/table2/`, provisional): cost {:.2f} / return {:,.0f}, the paper's FPO return",
+     _t2(HOP, "fpo-released", *CR)),
+    (EXP, "where the printed FPO's three seeds average {:,.0f} and the release's switches on our "
+     "conventions {:,.0f} (2 seeds)",
+     _t2(HOP, "fpo", "return_mean") + _t2(HOP, "fpo-released-switches", "return_mean")),
+    (EXP, "Its mean action returns {:,.0f} at cost {:.2f}, sampled actions {:,.0f}",
+     _t2(HOP, "fpo-released", "eval_det_return_mean", "eval_det_cost_mean", "eval_sto_return_mean")),
+    (EXP, "at 10M too, {:,.0f} against 1,572 ± 92 at cost {:.2f} (F-I-12)",
+     _t2(HOP, "fpo-released", "return_mean", "cost_mean")),
     (EXP, "the release with the paper's sigmoid `F_φ` stays safe (last-10% cost {:.2f} on seed 0)",
      [(AB, {"arm": "r-f_output"}, "cost_mean")]),
     # the summary table of the experiment log
