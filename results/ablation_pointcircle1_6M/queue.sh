@@ -29,30 +29,30 @@ RELEASE="--variant released --f-output linear --feasible-mask target_strict --cl
 CONV_OURS="--baseline-conventions ours --entropy-reduce sum --bias-init zeros --obs-norm ours --init-log-std -0.5"
 CONV_OMNI="--baseline-conventions omnisafe --entropy-reduce mean --bias-init uniform --obs-norm omnisafe \
 --init-log-std 0.0"
-# tag|base|flags (the arm's own). After the first four, the arms of the two parts the probes of r0, p0
-# and r-f_output point at (README.md, "Order"): the recovery critic, then beta's optimiser and objective
+# tag|base|flags (the arm's own). After the first five, the arms of the two multipliers (beta's optimiser
+# and objective, lam_out), which the probes of the complete arms point at (README.md, "Order"), then the rest
 ARMS=(
   "r0|RELEASE|"
   "p0|PAPER|"
   "r-f_output|RELEASE|--f-output sigmoid"
   "r-feasible_mask|RELEASE|--feasible-mask critic"
   "r-recovery_critic|RELEASE|--recovery-critic false"
-  "p-recovery_critic|PAPER|--recovery-critic true --standardize-recovery true"
   "r-beta_optimizer|RELEASE|--beta-optimizer step"
   "p-beta_optimizer|PAPER|--beta-optimizer adam"
   "r-beta_objective|RELEASE|--beta-objective eq14"
   "p-beta_objective|PAPER|--beta-objective released"
+  "r-lam_out|RELEASE|--lam-out false"
+  "p-lam_out|PAPER|--lam-out true"
+  "p-recovery_critic|PAPER|--recovery-critic true --standardize-recovery true"
   "p-recovery_critic_raw|PAPER|--recovery-critic true"
   "r-standardize_recovery|RELEASE|--standardize-recovery false"
   "r-clip_f_target|RELEASE|--clip-f-target true"
-  "r-lam_out|RELEASE|--lam-out false"
   "r-standardize_mixed|RELEASE|--standardize-mixed false"
   "r-cost_gamma|RELEASE|--cost-gamma 0.95"
   "r-conventions|RELEASE|$CONV_OURS"
   "p-f_output|PAPER|--f-output linear"
   "p-feasible_mask|PAPER|--feasible-mask target_strict"
   "p-clip_f_target|PAPER|--clip-f-target false"
-  "p-lam_out|PAPER|--lam-out true"
   "p-standardize_mixed|PAPER|--standardize-mixed true"
   "p-cost_gamma|PAPER|--cost-gamma 0.97"
   "p-conventions|PAPER|$CONV_OMNI"
