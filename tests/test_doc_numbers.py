@@ -89,6 +89,8 @@ QUOTES = [
      _t2(HOP, "fpo-released", "eval_det_return_mean", "eval_det_cost_mean", "eval_sto_return_mean")),
     (EXP, "at 10M too, {:,.0f} against 1,572 ± 92 at cost {:.2f} (F-I-12)",
      _t2(HOP, "fpo-released", "return_mean", "cost_mean")),
+    (EXP, "the release with the printed step on `β`, ends between the two (cost {:.2f},",
+     [(AB, {"arm": "r-beta_optimizer"}, "cost_mean")]),
     (EXP, "last-10% cost): the paper's sigmoid `F_φ` {:.2f}, the critic mask {:.2f}, no recovery critic "
      "{:.2f}.",
      [(AB, {"arm": a}, "cost_mean") for a in ("r-f_output", "r-feasible_mask", "r-recovery_critic")]),
