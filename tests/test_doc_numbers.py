@@ -91,6 +91,8 @@ QUOTES = [
      _t2(HOP, "fpo-released", "return_mean", "cost_mean")),
     (EXP, "the release with the printed step on `β`, ends between the two (cost {:.2f},",
      [(AB, {"arm": "r-beta_optimizer"}, "cost_mean")]),
+    (EXP, "(`p-beta_optimizer`) brings the printed FPO's cost down from {:.2f} to {:.2f} and its",
+     [(AB, {"arm": "p0"}, "cost_mean"), (AB, {"arm": "p-beta_optimizer"}, "cost_mean")]),
     (EXP, "last-10% cost): the paper's sigmoid `F_φ` {:.2f}, the critic mask {:.2f}, no recovery critic "
      "{:.2f}.",
      [(AB, {"arm": a}, "cost_mean") for a in ("r-f_output", "r-feasible_mask", "r-recovery_critic")]),
