@@ -95,6 +95,8 @@ QUOTES = [
      [(AB, {"arm": "p0"}, "cost_mean"), (AB, {"arm": "p-beta_optimizer"}, "cost_mean")]),
     (EXP, "(`r-beta_objective`, Adam kept) ends unsafe at cost {:.2f} with a larger",
      [(AB, {"arm": "r-beta_objective"}, "cost_mean")]),
+    (EXP, "step kept) leaves the printed FPO unsafe (cost {:.2f}, `β` 2.3 at the end)",
+     [(AB, {"arm": "p-beta_objective"}, "cost_mean")]),
     (EXP, "last-10% cost): the paper's sigmoid `F_φ` {:.2f}, the critic mask {:.2f}, no recovery critic "
      "{:.2f}.",
      [(AB, {"arm": a}, "cost_mean") for a in ("r-f_output", "r-feasible_mask", "r-recovery_critic")]),
