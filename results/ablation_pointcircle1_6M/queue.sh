@@ -43,6 +43,7 @@ ARMS=(
   "p-beta_objective|PAPER|--beta-objective released"
   "r-lam_out|RELEASE|--lam-out false"
   "p-lam_out|PAPER|--lam-out true"
+  "p-beta|PAPER|--beta-optimizer adam --beta-objective released"
   "p-recovery_critic|PAPER|--recovery-critic true --standardize-recovery true"
   "p-recovery_critic_raw|PAPER|--recovery-critic true"
   "r-standardize_recovery|RELEASE|--standardize-recovery false"

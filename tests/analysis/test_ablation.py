@@ -202,7 +202,7 @@ def test_fallback_order_and_real_queue():
     assert ablation.arm_order(arms, ["p-b", "q"]) == ["p-b", "q", "r0", "p0", "r-a", "r-z", "h-x"]
     arms, others = ablation.queue_order(
         (Path(__file__).parents[2] / "results/ablation_pointcircle1_6M/queue.sh").read_text(encoding="utf-8"))
-    assert len(arms) == 24 and arms[:3] == ["r0", "p0", "r-f_output"] and arms[-1] == "p-conventions"
+    assert len(arms) == 25 and arms[:3] == ["r0", "p0", "r-f_output"] and arms[-1] == "p-conventions"
     assert others == ["h-entropy_mean_log_std0", "h-log_std0"]
 
 
