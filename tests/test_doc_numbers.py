@@ -99,6 +99,7 @@ QUOTES = [
      [(AB, {"arm": "p-beta_objective"}, "cost_mean")]),
     (EXP, "Without `λ_out` the release stays safe (`r-lam_out`, cost {:.2f}, `β` 6.0",
      [(AB, {"arm": "r-lam_out"}, "cost_mean")]),
+    (EXP, "(`p-lam_out`, cost {:.2f}, `λ_out` 75 at the end)", [(AB, {"arm": "p-lam_out"}, "cost_mean")]),
     (EXP, "last-10% cost): the paper's sigmoid `F_φ` {:.2f}, the critic mask {:.2f}, no recovery critic "
      "{:.2f}.",
      [(AB, {"arm": a}, "cost_mean") for a in ("r-f_output", "r-feasible_mask", "r-recovery_critic")]),
