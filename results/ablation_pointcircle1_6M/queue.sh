@@ -30,7 +30,8 @@ CONV_OURS="--baseline-conventions ours --entropy-reduce sum --bias-init zeros --
 CONV_OMNI="--baseline-conventions omnisafe --entropy-reduce mean --bias-init uniform --obs-norm omnisafe \
 --init-log-std 0.0"
 # tag|base|flags (the arm's own). After the first five, the arms of the two multipliers (beta's optimiser
-# and objective, lam_out), which the probes of the complete arms point at (README.md, "Order"), then the rest
+# and objective, lam_out), which the probes of the complete arms point at (README.md, "Order"), then
+# p-beta (both of beta's choices from the paper's side, added after the beta arms), then the rest
 ARMS=(
   "r0|RELEASE|"
   "p0|PAPER|"
